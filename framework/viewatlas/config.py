@@ -1,0 +1,296 @@
+"""The TOML configuration: an embedded default, a user file, and ``--set`` overrides.
+
+Layers are applied in order: the embedded ``defaults/default.toml``, then the file given with
+``--config`` (only the keys it names), then each ``--set KEY=VALUE``. Every key must exist in
+the default, except a component slot's options, which are checked against the options of the
+selected plugin once the plugin host knows them (:func:`build_options`). Each error names the
+key and where it came from.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from viewatlas.errors import ConfigError
+from viewatlas.registry import MULTI_SLOTS, SLOTS
+
+DEFAULT_SOURCE = "the embedded default config"
+SET_SOURCE = "--set"
+
+
+def default_text() -> str:
+    """The text of the embedded default configuration."""
+    return resources.files("viewatlas").joinpath("defaults/default.toml").read_text("utf-8")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A resolved configuration: nested tables, and where each value came from."""
+
+    data: dict[str, Any]
+    sources: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def seed(self) -> int:
+        """The one seed that drives every random choice."""
+        return int(self.data["seed"])
+
+    def get(self, dotted: str) -> Any:
+        """The value at a dotted key such as ``"robot.max_turn_deg"``."""
+        node: Any = self.data
+        for part in dotted.split("."):
+            node = node[part]
+        return node
+
+    def source(self, dotted: str) -> str:
+        """Where the value at ``dotted`` came from (a file, ``--set`` or the default)."""
+        parts = dotted.split(".")
+        while parts:
+            key = ".".join(parts)
+            if key in self.sources:
+                return self.sources[key]
+            parts.pop()
+        return DEFAULT_SOURCE
+
+    def selected(self, slot: str) -> list[str]:
+        """The implementation names selected for ``slot`` (one, or a list for multi-slots)."""
+        use = self.data[slot].get("use", [] if slot in MULTI_SLOTS else "")
+        if slot in MULTI_SLOTS:
+            return list(use)
+        return [use] if use else []
+
+    def plugin_table(self, slot: str, name: str) -> dict[str, Any]:
+        """The options table the config gives implementation ``name`` of ``slot``."""
+        table = self.data.get(slot, {})
+        if slot in MULTI_SLOTS:
+            sub = table.get(name, {})
+            return dict(sub) if isinstance(sub, Mapping) else {}
+        return {k: v for k, v in table.items() if k != "use"}
+
+    def with_values(self, values: Mapping[str, Any], source: str = SET_SOURCE) -> Config:
+        """A copy with dotted keys set (checked like ``--set``)."""
+        data = copy.deepcopy(self.data)
+        sources = dict(self.sources)
+        for key, value in values.items():
+            _set_dotted(data, key, value, source, sources)
+        return Config(data, sources)
+
+    def to_toml(self) -> str:
+        """The configuration as TOML text (comments are not kept)."""
+        return tomli_w.dumps(self.data)
+
+
+def load_config(path: Path | str | None = None, overrides: Sequence[str] = ()) -> Config:
+    """Load the default config, then the file at ``path``, then each ``KEY=VALUE`` override.
+
+    Raises:
+        ConfigError: an unreadable or malformed file, an unknown key, a value of the wrong type.
+    """
+    data = tomllib.loads(default_text())
+    sources: dict[str, str] = {}
+    if path is not None:
+        path = Path(path)
+        user = _read_toml(path)
+        _merge(data, user, str(path), sources, prefix="")
+    for item in overrides:
+        key, value = parse_override(item)
+        _set_dotted(data, key, value, SET_SOURCE, sources)
+    _check_framework_values(data, sources)
+    return Config(data, sources)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist.") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {path} cannot be read: {exc}.") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}.") from None
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """Split ``KEY=VALUE``; the value is read as a TOML value, or else kept as a string."""
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--set {item!r} is not of the form KEY=VALUE.")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def _is_plugin_area(parts: Sequence[str]) -> bool:
+    """Whether a dotted key lies in a slot's plugin options (checked later, by the host)."""
+    return len(parts) >= 2 and parts[0] in SLOTS and parts[1] != "use"
+
+
+def _merge(
+    base: dict[str, Any],
+    update: Mapping[str, Any],
+    source: str,
+    sources: dict[str, str],
+    prefix: str,
+) -> None:
+    for key, value in update.items():
+        dotted = f"{prefix}{key}"
+        parts = dotted.split(".")
+        if key not in base and not _is_plugin_area(parts):
+            raise ConfigError(_unknown_key(dotted, source))
+        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
+            _merge(base[key], value, source, sources, prefix=f"{dotted}.")
+            continue
+        if key in base and not _is_plugin_area(parts):
+            base[key] = _coerce_like(base[key], value, dotted, source)
+        else:
+            base[key] = copy.deepcopy(value)
+        sources[dotted] = source
+
+
+def _set_dotted(
+    data: dict[str, Any], key: str, value: Any, source: str, sources: dict[str, str]
+) -> None:
+    parts = key.split(".")
+    node = data
+    for i, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None and _is_plugin_area(parts[: i + 2]):
+            child = node[part] = {}
+        if not isinstance(child, dict):
+            raise ConfigError(_unknown_key(key, source))
+        node = child
+    last = parts[-1]
+    if last not in node and not _is_plugin_area(parts):
+        raise ConfigError(_unknown_key(key, source))
+    if last in node and not _is_plugin_area(parts):
+        node[last] = _coerce_like(node[last], value, key, source)
+    else:
+        node[last] = value
+    sources[key] = source
+
+
+def _unknown_key(dotted: str, source: str) -> str:
+    where = "given with --set" if source == SET_SOURCE else f"in {source}"
+    return f"unknown config key {dotted!r} {where}."
+
+
+def _coerce_like(default: Any, value: Any, dotted: str, source: str) -> Any:
+    """Check ``value`` against the type of ``default`` (ints are accepted for floats)."""
+    where = "given with --set" if source == SET_SOURCE else f"in {source}"
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+    elif isinstance(default, float):
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    elif isinstance(default, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif isinstance(default, str):
+        if isinstance(value, str):
+            return value
+    elif isinstance(default, list | tuple):
+        if isinstance(value, list | tuple):
+            return list(value)
+    elif isinstance(default, dict):
+        if isinstance(value, dict):
+            return value
+    else:
+        return value
+    raise ConfigError(
+        f"config key {dotted!r} {where} must be {_type_word(default)}, not {value!r}."
+    )
+
+
+def _type_word(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true or false"
+    if isinstance(value, float):
+        return "a number"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list | tuple):
+        return "a list"
+    return "a table"
+
+
+def _check_framework_values(data: Mapping[str, Any], sources: Mapping[str, str]) -> None:
+    def where(key: str) -> str:
+        src = sources.get(key, DEFAULT_SOURCE)
+        return "given with --set" if src == SET_SOURCE else f"in {src}"
+
+    for slot in SLOTS:
+        use = data[slot].get("use")
+        if slot in MULTI_SLOTS:
+            if not isinstance(use, list) or not all(isinstance(u, str) and u for u in use):
+                raise ConfigError(
+                    f"config key '{slot}.use' {where(f'{slot}.use')} must be a list of names."
+                )
+            if len(set(use)) != len(use):
+                raise ConfigError(
+                    f"config key '{slot}.use' {where(f'{slot}.use')} names a plugin twice."
+                )
+        elif not isinstance(use, str):
+            raise ConfigError(f"config key '{slot}.use' {where(f'{slot}.use')} must be a name.")
+    if data["robot"]["max_turn_deg"] <= 0 or data["robot"]["max_move_fraction"] <= 0:
+        raise ConfigError("robot.max_turn_deg and robot.max_move_fraction must be positive.")
+    if data["compass"]["noise_deg"] < 0:
+        raise ConfigError(f"config key 'compass.noise_deg' {where('compass.noise_deg')} is < 0.")
+    if data["driver"]["use"] not in ("loop", "random", "script"):
+        raise ConfigError(
+            f"config key 'driver.use' {where('driver.use')} must be loop, random or script, "
+            f"not {data['driver']['use']!r}."
+        )
+    for key in ("laps", "steps"):
+        if data["driver"][key] < 0:
+            raise ConfigError(f"config key 'driver.{key}' {where('driver.' + key)} is < 0.")
+
+
+def build_options(options_type: type | None, table: Mapping[str, Any], where: str) -> Any:
+    """Build a plugin's options dataclass from its config table.
+
+    Args:
+        options_type: the dataclass the plugin registered, or ``None`` for no options.
+        table: the keys the configuration gives (``use`` excluded).
+        where: the slot and plugin, for error messages (for example ``"sensor 'range1d'"``).
+
+    Raises:
+        ConfigError: a key the plugin does not have, or a value of the wrong type.
+    """
+    if options_type is None:
+        if table:
+            key = next(iter(table))
+            raise ConfigError(f"unknown option {key!r} for {where}: it takes no options.")
+        return None
+    fields = {f.name: f for f in dataclasses.fields(options_type)}
+    defaults = dataclasses.asdict(options_type())
+    values: dict[str, Any] = {}
+    for key, value in table.items():
+        if key not in fields:
+            known = ", ".join(sorted(fields)) or "none"
+            raise ConfigError(f"unknown option {key!r} for {where}; its options are: {known}.")
+        coerced = _coerce_like(defaults[key], value, key, where)
+        if isinstance(defaults[key], tuple):
+            coerced = tuple(coerced)
+        values[key] = coerced
+    try:
+        return options_type(**values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid options for {where}: {exc}") from None

@@ -1,0 +1,127 @@
+"""A run on the simulator side: the world, the simulator, the sensor, the observers.
+
+A :class:`Session` is built from a :class:`~viewatlas.config.Config` and a
+:class:`~viewatlas.host.PluginHost`. It owns the true pose (through its simulator) and hands
+views, never poses, to whatever learns from them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from psygnal import Signal
+
+from viewatlas.config import Config
+from viewatlas.contracts import Command, CommandLimits, View
+from viewatlas.host import PluginHost
+from viewatlas.seeding import rng_for
+from viewatlas.sim.compass import Compass
+from viewatlas.sim.contracts import Observer, Sensor, SensorContext
+from viewatlas.sim.events import StepDone, ViewSensed
+from viewatlas.sim.pose import Pose
+from viewatlas.sim.scene import WorldScene
+from viewatlas.sim.simulator import Simulator
+from viewatlas.sim.world import World
+
+
+class Session:
+    """One run: a world, its simulator, the configured sensor and observers.
+
+    Signals:
+        view_sensed: emitted with a :class:`~viewatlas.sim.events.ViewSensed` after each view
+            the sensor produces. The simulator's own ``step_done`` is emitted after each
+            command.
+    """
+
+    view_sensed = Signal(ViewSensed)
+
+    def __init__(self, config: Config, host: PluginHost, world: World) -> None:
+        self.config = config
+        self.host = host
+        self.world = world
+        robot = config.data["robot"]
+        self.limits = CommandLimits.for_world(
+            world.size, robot["max_turn_deg"], robot["max_move_fraction"]
+        )
+        self.scene = WorldScene(world)
+        self.simulator = Simulator(world, self.limits, scene=self.scene)
+        compass_cfg = config.data["compass"]
+        self.compass = (
+            Compass(compass_cfg["noise_deg"], rng_for(config.seed, "compass"))
+            if compass_cfg["enabled"]
+            else None
+        )
+        self.plugins: dict[str, list[str]] = {}
+        self.sensor: Sensor = self._build_sensor()
+        self.observers: list[Observer] = []
+        for name in config.selected("observers"):
+            observer = host.build("observers", name, config.plugin_table("observers", name), self)
+            self.observers.append(observer)
+        self.plugins["observers"] = config.selected("observers")
+        for observer in self.observers:
+            observer.connect(self)
+        self.last_view: View | None = None
+
+    def _build_sensor(self) -> Sensor:
+        names = self.config.selected("sensor")
+        if not names:
+            from viewatlas.errors import ConfigError
+
+            raise ConfigError("no sensor is selected: set sensor.use to a sensor's name.")
+        name = names[0]
+        context = SensorContext(
+            world=self.world,
+            scene=self.scene,
+            rng=rng_for(self.config.seed, "sensor", name),
+            compass=self.compass,
+            seed=self.config.seed,
+        )
+        sensor: Sensor = self.host.build(
+            "sensor", name, self.config.plugin_table("sensor", name), context
+        )
+        self.plugins["sensor"] = [name]
+        return sensor
+
+    @property
+    def pose(self) -> Pose:
+        """The robot's true pose."""
+        return self.simulator.pose
+
+    def sense(self) -> View:
+        """Read the sensor at the true pose and emit ``view_sensed``."""
+        view = self.sensor.sense(self.simulator.pose)
+        self.last_view = view
+        self.view_sensed.emit(ViewSensed(self.simulator.steps, self.simulator.pose, view))
+        return view
+
+    def step(self, command: Command) -> tuple[StepDone, View]:
+        """Execute ``command``, then read the sensor at the new pose."""
+        done = self.simulator.apply(command)
+        return done, self.sense()
+
+    def close(self, out_dir: Path) -> list[Path]:
+        """Let every observer write its files into ``out_dir``; return the paths written."""
+        written: list[Path] = []
+        for observer in self.observers:
+            written.extend(observer.close(out_dir))
+        return written
+
+    def describe_plugins(self) -> dict[str, Any]:
+        """The plugins of this run per slot: name, plugin, distribution and version."""
+        out: dict[str, Any] = {}
+        for slot, names in self.plugins.items():
+            entries = []
+            for name in names:
+                impl = self.host.implementation(slot, name)
+                entries.append(
+                    {
+                        "name": name,
+                        "plugin": impl.provenance.plugin,
+                        "module": impl.module,
+                        "distribution": impl.provenance.distribution,
+                        "version": impl.provenance.version,
+                    }
+                )
+            out[slot] = entries
+        return out
