@@ -1,0 +1,292 @@
+"""Offscreen drawings of the simulator side: the supervisor's view and the range image.
+
+Everything is drawn on a matplotlib :class:`~matplotlib.figure.Figure` with the Agg canvas, so no
+display and no GUI backend are ever needed (``pyplot`` is never imported). The drawings follow
+the paper's Fig. 1: (a) the supervisor's top view of the workspace with the robot as a dark
+triangle, and (c) the robocentric 1D range image.
+
+Example:
+    >>> import tempfile, pathlib
+    >>> from viewatlas.sim.world import Robot, World
+    >>> world = World("box", 10.0, Robot(Pose(5.0, 5.0, 0.0), 0.5), ())
+    >>> fig = supervisor_figure(world, world.robot.start)
+    >>> path = save_figure(fig, pathlib.Path(tempfile.mkdtemp()) / "supervisor.png")
+    >>> path.read_bytes()[:4] == b"\\x89PNG"
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon, Rectangle
+from numpy.typing import ArrayLike, NDArray
+
+from viewatlas.atomic import atomic_path
+from viewatlas.contracts import View
+from viewatlas.sim.pose import Pose
+from viewatlas.sim.world import World
+
+ROBOT_COLOUR = "#111111"
+"""The robot's dark triangle."""
+WALL_COLOUR = "#333333"
+ROUTE_COLOUR = "#555555"
+TRAJECTORY_COLOUR = "#1f5fbf"
+BEAM_COLOUR = "#d62728"
+NO_RETURN_COLOUR = "#f4b6b6"
+
+
+def obstacle_colours(n: int) -> list[tuple[float, float, float, float]]:
+    """``n`` fill colours for obstacles: tab10 without its grey, then tab20's, cycled.
+
+    >>> len(set(obstacle_colours(9)))
+    9
+    """
+    tab10 = mpl.colormaps["tab10"]
+    tab20 = mpl.colormaps["tab20"]
+    palette = [tab10(i) for i in range(10) if i != 7]
+    palette += [tab20(i) for i in range(1, 20, 2) if i not in (14, 15)]
+    return [palette[i % len(palette)] for i in range(n)]
+
+
+def _new_figure(size: tuple[float, float], dpi: float) -> tuple[Figure, FigureCanvasAgg]:
+    fig = Figure(figsize=size, dpi=dpi, layout="constrained")
+    return fig, FigureCanvasAgg(fig)
+
+
+def robot_triangle(pose: Pose, length: float) -> NDArray[np.float64]:
+    """The three corners of the robot's triangle: the tip points along the heading.
+
+    Args:
+        pose: where the robot is.
+        length: the distance from the centre to the tip, world units.
+
+    >>> robot_triangle(Pose(0.0, 0.0, 0.0), 1.0)[0].round(6).tolist()
+    [1.0, 0.0]
+    """
+    angles = pose.heading + np.radians([0.0, 140.0, -140.0])
+    scale = np.array([1.0, 0.7, 0.7]) * length
+    return np.column_stack([pose.x + scale * np.cos(angles), pose.y + scale * np.sin(angles)])
+
+
+def beam_ends(pose: Pose, view: View) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where the beams of ``view`` taken at ``pose`` end, split into returns and no-returns.
+
+    A returned beam ends at its hit point; a no-return beam is drawn to the max range.
+
+    Returns:
+        ``(hits, misses)``: ``(k, 2)`` end points of the returned beams and ``(m, 2)`` of the
+        others.
+    """
+    returned = view.returns
+    ranges = np.where(returned, view.ranges, view.max_range)
+    angles = pose.heading + view.bearings
+    ends = np.column_stack([pose.x + ranges * np.cos(angles), pose.y + ranges * np.sin(angles)])
+    return ends[returned], ends[~returned]
+
+
+def supervisor_figure(
+    world: World,
+    pose: Pose,
+    view: View | None = None,
+    *,
+    trajectory: ArrayLike | None = None,
+    routes: bool = True,
+    dpi: float = 100.0,
+) -> Figure:
+    """The supervisor's top view of the workspace, like the paper's Fig. 1a.
+
+    Draws the walls, the obstacles filled in distinct colours, the routes (dashed, with their
+    leading points marked), the trajectory, the beams of ``view`` (thin rays from the robot to
+    the hit points; no-return beams lighter, to the max range) and the robot as a dark
+    triangle at ``pose``.
+
+    Args:
+        world: the world to draw.
+        pose: the robot's true pose.
+        view: a view sensed at ``pose``, whose beams are drawn; ``None`` draws no beams.
+        trajectory: the robot's path as an ``(n, 2)`` or ``(n, 3)`` array of positions (a
+            third column, the heading, is ignored).
+        routes: whether to draw the world's routes.
+        dpi: the figure's resolution, dots per inch.
+
+    Returns:
+        The figure, on an Agg canvas.
+
+    Raises:
+        ValueError: ``trajectory`` is not an ``(n, 2)`` or ``(n, 3)`` array.
+    """
+    size = float(world.size)
+    fig, _ = _new_figure((6.0, 6.0), dpi)
+    ax = fig.add_subplot()
+    ax.add_patch(
+        Rectangle((0.0, 0.0), size, size, fill=False, edgecolor=WALL_COLOUR, linewidth=2.0)
+    )
+    colours = obstacle_colours(len(world.obstacles))
+    for i, polygon in enumerate(world.obstacles):
+        ax.add_patch(
+            Polygon(
+                polygon,
+                closed=True,
+                facecolor=colours[i],
+                edgecolor=WALL_COLOUR,
+                linewidth=1.0,
+                alpha=0.85,
+            )
+        )
+    if routes:
+        for route in world.routes:
+            points = np.asarray(route.points, dtype=np.float64).reshape(-1, 2)
+            path = np.vstack([points, points[:1]]) if route.closed else points
+            ax.plot(
+                path[:, 0],
+                path[:, 1],
+                "--",
+                color=ROUTE_COLOUR,
+                linewidth=1.0,
+                label=f"route {route.name}",
+            )
+            ax.plot(points[:, 0], points[:, 1], "o", color=ROUTE_COLOUR, markersize=4.0)
+    if trajectory is not None:
+        track = np.asarray(trajectory, dtype=np.float64)
+        if track.ndim != 2 or track.shape[1] not in (2, 3):
+            raise ValueError(
+                f"trajectory must be an (n, 2) or (n, 3) array of positions, not {track.shape}"
+            )
+        ax.plot(
+            track[:, 0],
+            track[:, 1],
+            "-",
+            color=TRAJECTORY_COLOUR,
+            linewidth=1.2,
+            label="trajectory",
+        )
+    if view is not None:
+        origin = (pose.x, pose.y)
+        hits, misses = beam_ends(pose, view)
+        if len(misses):
+            ax.add_collection(
+                LineCollection(
+                    [(origin, tuple(e)) for e in misses],
+                    colors=NO_RETURN_COLOUR,
+                    linewidths=0.4,
+                    zorder=3,
+                )
+            )
+        if len(hits):
+            ax.add_collection(
+                LineCollection(
+                    [(origin, tuple(e)) for e in hits],
+                    colors=BEAM_COLOUR,
+                    linewidths=0.4,
+                    alpha=0.5,
+                    zorder=3,
+                )
+            )
+            ax.plot(hits[:, 0], hits[:, 1], ".", color=BEAM_COLOUR, markersize=2.0, zorder=4)
+    length = max(2.0 * world.robot.radius, 0.03 * size)
+    ax.add_patch(
+        Polygon(
+            robot_triangle(pose, length),
+            closed=True,
+            facecolor=ROBOT_COLOUR,
+            edgecolor=ROBOT_COLOUR,
+            zorder=5,
+        )
+    )
+    margin = 0.02 * size
+    ax.set_xlim(-margin, size + margin)
+    ax.set_ylim(-margin, size + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (world units)")
+    ax.set_ylabel("y (world units)")
+    ax.set_title(
+        f"{world.name}: robot at ({pose.x:.1f}, {pose.y:.1f}), heading {pose.heading_deg:.1f}°"
+    )
+    if (routes and world.routes) or trajectory is not None:
+        ax.legend(loc="best", fontsize="small", framealpha=0.8)
+    return fig
+
+
+def range_figure(view: View, *, title: str = "", dpi: float = 100.0) -> Figure:
+    """The range image: range against bearing, like the paper's Fig. 1c.
+
+    The bearing axis runs from the robot's left (positive bearings) to its right, as the
+    robot's camera would see the same scene. No-return beams are marked with crosses at the
+    max range.
+
+    Args:
+        view: the view to draw.
+        title: the start of the figure's title (the beam count and the compass reading
+            follow it); empty gives "range image".
+        dpi: the figure's resolution, dots per inch.
+
+    Returns:
+        The figure, on an Agg canvas.
+    """
+    fig, _ = _new_figure((7.0, 3.5), dpi)
+    ax = fig.add_subplot()
+    degrees = np.degrees(view.bearings)
+    returned = view.returns
+    shown = np.where(returned, view.ranges, np.nan)
+    ax.plot(degrees, shown, "-", color=BEAM_COLOUR, linewidth=1.0)
+    ax.plot(
+        degrees[returned],
+        view.ranges[returned],
+        ".",
+        color=BEAM_COLOUR,
+        markersize=3.0,
+        label="range",
+    )
+    if not returned.all():
+        misses = degrees[~returned]
+        ax.plot(
+            misses,
+            np.full(misses.shape, view.max_range),
+            "x",
+            color="#7f7f7f",
+            markersize=4.0,
+            label="no return",
+        )
+    ax.set_xlim(float(degrees.max()), float(degrees.min()))
+    ax.set_ylim(0.0, 1.05 * view.max_range)
+    ax.set_xlabel("bearing (degrees, positive to the robot's left)")
+    ax.set_ylabel("range (world units)")
+    compass = "" if view.compass is None else f", compass {math.degrees(view.compass):.1f}°"
+    ax.set_title(f"{title or 'range image'}: {view.beams} beams{compass}")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="best", fontsize="small", framealpha=0.8)
+    return fig
+
+
+def save_figure(fig: Figure, path: Path | str) -> Path:
+    """Write ``fig`` as a PNG to ``path`` atomically, at the figure's dpi.
+
+    Args:
+        fig: the figure.
+        path: the PNG file to write; its folder is created when missing.
+
+    Returns:
+        The path written.
+    """
+    target = Path(path)
+    with atomic_path(target) as tmp:
+        FigureCanvasAgg(fig)  # the Agg canvas, whatever canvas the figure had
+        fig.savefig(tmp, format="png", dpi=fig.dpi)
+    return target
+
+
+__all__ = [
+    "beam_ends",
+    "obstacle_colours",
+    "range_figure",
+    "robot_triangle",
+    "save_figure",
+    "supervisor_figure",
+]

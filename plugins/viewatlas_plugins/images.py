@@ -1,0 +1,149 @@
+"""The default observer ``images``: PNG dumps of a run, drawn offscreen.
+
+It follows the simulator's ``step_done`` signal (the trajectory of true poses) and the
+session's ``view_sensed`` signal (the latest view), and when the run closes writes:
+
+* ``supervisor.png``: the supervisor's top view, like the paper's Fig. 1a: the world, the
+  routes, the trajectory, the robot as a dark triangle and the beams of the latest view;
+* ``range.png``: the latest range image, like Fig. 1c (only when a view was sensed).
+
+Each image is one method returning a :class:`~matplotlib.figure.Figure`, so adding an image is
+adding a method and a line in :meth:`Images.close`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from viewatlas.errors import ConfigError
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+from viewatlas.sim.drawing import range_figure, save_figure, supervisor_figure
+from viewatlas.sim.events import StepDone, ViewSensed
+from viewatlas.sim.pose import Pose
+
+if TYPE_CHECKING:
+    from viewatlas.sim.session import Session
+
+
+@dataclass(frozen=True, slots=True)
+class ImagesOptions:
+    """The options of the ``images`` observer (``[observers.images]`` in the config).
+
+    Attributes:
+        dpi: the resolution of the PNGs, dots per inch.
+        beams: whether the supervisor's view draws the beams of the latest view.
+        trajectory: whether the supervisor's view draws the trajectory driven.
+    """
+
+    dpi: int = 120
+    beams: bool = True
+    trajectory: bool = True
+
+
+class Images:
+    """Collects the trajectory and the latest view of a run and draws them as PNGs.
+
+    Args:
+        options: the observer's options.
+        context: what the host builds observers with (the session); the signals are
+            connected in :meth:`connect`.
+
+    Raises:
+        ConfigError: ``dpi`` is not a positive integer.
+    """
+
+    def __init__(self, options: ImagesOptions, context: object) -> None:
+        if isinstance(options.dpi, bool) or not isinstance(options.dpi, int) or options.dpi <= 0:
+            raise ConfigError(
+                f"observer 'images': option 'dpi' must be a positive integer, not {options.dpi!r}."
+            )
+        self.options = options
+        self._session: Session | None = None
+        self._trajectory: list[tuple[float, float, float]] = []
+        self.latest: ViewSensed | None = None
+
+    def connect(self, session: Session) -> None:
+        """Follow ``session``: its simulator's ``step_done`` and its ``view_sensed``."""
+        self._session = session
+        start = session.simulator.pose
+        self._trajectory = [(start.x, start.y, start.heading)]
+        session.simulator.step_done.connect(self._on_step_done)
+        session.view_sensed.connect(self._on_view_sensed)
+
+    def _on_step_done(self, done: StepDone) -> None:
+        pose = done.pose
+        self._trajectory.append((pose.x, pose.y, pose.heading))
+
+    def _on_view_sensed(self, event: ViewSensed) -> None:
+        self.latest = event
+
+    @property
+    def trajectory(self) -> NDArray[np.float64]:
+        """The true poses driven so far as an ``(n, 3)`` array ``[x, y, heading]``."""
+        return np.array(self._trajectory, dtype=np.float64).reshape(-1, 3)
+
+    def _connected(self) -> Session:
+        if self._session is None:
+            raise RuntimeError("the images observer is not connected to a session")
+        return self._session
+
+    def supervisor(self) -> Figure:
+        """The supervisor's top view at the robot's current true pose (Fig. 1a).
+
+        The beams are those of the latest view when it was sensed at the current pose.
+        """
+        session = self._connected()
+        pose: Pose = session.simulator.pose
+        latest = self.latest
+        view = None
+        if self.options.beams and latest is not None and latest.pose == pose:
+            view = latest.view
+        trajectory = self.trajectory if self.options.trajectory else None
+        return supervisor_figure(
+            session.world, pose, view, trajectory=trajectory, dpi=self.options.dpi
+        )
+
+    def range_image(self) -> Figure | None:
+        """The latest range image (Fig. 1c), or ``None`` when no view was sensed."""
+        if self.latest is None:
+            return None
+        return range_figure(
+            self.latest.view,
+            title=f"range image after {self.latest.step} commands",
+            dpi=self.options.dpi,
+        )
+
+    def close(self, out_dir: Path) -> list[Path]:
+        """Write ``supervisor.png`` and, when a view was sensed, ``range.png`` into ``out_dir``.
+
+        Returns:
+            The paths written.
+        """
+        out = Path(out_dir)
+        written = [save_figure(self.supervisor(), out / "supervisor.png")]
+        range_image = self.range_image()
+        if range_image is not None:
+            written.append(save_figure(range_image, out / "range.png"))
+        return written
+
+
+@hookimpl
+def viewatlas_register_observers(registry: Registry) -> None:
+    """Register the default observer ``images``."""
+    registry.add(
+        "images",
+        Images,
+        options=ImagesOptions,
+        summary="PNG dumps: supervisor.png (Fig. 1a) and range.png (Fig. 1c)",
+        capabilities=("images",),
+    )
+
+
+__all__ = ["Images", "ImagesOptions"]
