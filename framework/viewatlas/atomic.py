@@ -26,6 +26,9 @@ def atomic_path(target: Path | str) -> Iterator[Path]:
     )
     os.close(fd)
     tmp = Path(name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs are meant to be shared
     try:
         yield tmp
         os.replace(tmp, target)
@@ -36,11 +39,10 @@ def atomic_path(target: Path | str) -> Iterator[Path]:
 
 def write_text(target: Path | str, text: str) -> Path:
     """Write ``text`` to ``target`` atomically and return the target path."""
-    with atomic_path(target) as tmp:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+    with atomic_path(target) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
     return Path(target)
 
 
@@ -51,9 +53,8 @@ def write_json(target: Path | str, data: Any) -> Path:
 
 def write_with(target: Path | str, writer: Callable[[IO[str]], None]) -> Path:
     """Call ``writer`` on a text stream and move the result onto ``target`` atomically."""
-    with atomic_path(target) as tmp:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            writer(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
+    with atomic_path(target) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+        writer(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
     return Path(target)

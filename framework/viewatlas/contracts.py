@@ -154,9 +154,7 @@ class ViewBatch:
 
     def __getitem__(self, index: int) -> View:
         compass = None if self.compass is None else float(self.compass[index])
-        return View(
-            self.ranges[index], self.bearings, self.max_range, self.no_return, compass
-        )
+        return View(self.ranges[index], self.bearings, self.max_range, self.no_return, compass)
 
 
 # --------------------------------------------------------------------------------------------

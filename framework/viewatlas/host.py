@@ -19,6 +19,7 @@ from types import ModuleType
 from typing import Any
 
 import pluggy
+from rapidfuzz import process
 
 from viewatlas import contracts, hookspecs
 from viewatlas.config import build_options
@@ -74,10 +75,7 @@ class PluginHost:
         for item in plugins:
             name, plugin = item if isinstance(item, tuple) else (_plugin_name(item), item)
             self._register(name, plugin, _provenance_of(name, plugin))
-        try:
-            self._pm.check_pending()
-        except pluggy.PluginValidationError as exc:
-            raise PluginError(f"plugin {exc.plugin_name!r}: {_first_line(exc)}") from None
+        self._check_hook_names()
         self.registries: dict[str, Registry] = {slot: Registry(slot) for slot in SLOTS}
         for slot in SLOTS:
             self._run_registration(slot)
@@ -113,6 +111,26 @@ class PluginHost:
             raise PluginError(f"plugin {name!r} cannot be registered: {exc}") from None
         module = plugin.__name__ if isinstance(plugin, ModuleType) else type(plugin).__module__
         self._loaded.append(LoadedPlugin(name, module, provenance))
+
+    def _check_hook_names(self) -> None:
+        """Turn a hook that matches no spec (a misspelt name) into an error naming it."""
+        specs = sorted(hookspecs.REGISTRATION_HOOKS.values())
+        for hook_name in sorted(vars(self._pm.hook)):
+            caller = getattr(self._pm.hook, hook_name)
+            if caller.has_spec():
+                continue
+            for impl in caller.get_hookimpls():
+                best = process.extractOne(hook_name, specs)
+                hint = f"; did you mean {best[0]!r}?" if best is not None else "."
+                raise PluginError(
+                    f"plugin {impl.plugin_name!r} has a hook {hook_name!r} that matches no "
+                    f"viewatlas hook spec{hint}"
+                )
+        try:
+            self._pm.check_pending()
+        except pluggy.PluginValidationError as exc:
+            name = self._pm.get_name(exc.plugin) or repr(exc.plugin)
+            raise PluginError(f"plugin {name!r}: {_first_line(exc)}") from None
 
     def _run_registration(self, slot: str) -> None:
         """Call each plugin's registration hook for ``slot``, attributing what it adds."""
@@ -198,7 +216,8 @@ def check_contract(slot: str, name: str, component: object) -> None:
     members = [
         m
         for m in dir(protocol)
-        if not m.startswith("_") and m not in ("register",)
+        if not m.startswith("_")
+        and m not in ("register",)
         and (inspect.isfunction(getattr(protocol, m)) or isinstance(getattr(protocol, m), property))
     ]
     missing = [m for m in members if not hasattr(component, m)]

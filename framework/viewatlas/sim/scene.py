@@ -30,11 +30,13 @@ class WorldScene:
         vertices[2::4] = np.column_stack([seg[:, 2], seg[:, 3], np.full(n, h)])
         vertices[3::4] = np.column_stack([seg[:, 0], seg[:, 1], np.full(n, h)])
         base = 4 * np.arange(n, dtype=np.uint32)[:, None]
-        triangles = np.vstack([base + [0, 1, 2], base + [0, 2, 3]]).astype(np.uint32)
+        corners = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
+        triangles = np.vstack([base + corners[0], base + corners[1]])
         self.segment_of_triangle = np.concatenate([np.arange(n), np.arange(n)])
         self.scene = o3d.t.geometry.RaycastingScene()
         self.scene.add_triangles(
-            o3d.core.Tensor(vertices), o3d.core.Tensor(np.ascontiguousarray(triangles))
+            o3d.core.Tensor.from_numpy(vertices),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(triangles)),
         )
 
     def cast(
@@ -52,8 +54,8 @@ class WorldScene:
         rays[:, 2] = self.z
         rays[:, 3:5] = directions
         rays[:, 5] = 0.0
-        hits = self.scene.cast_rays(o3d.core.Tensor(rays))
-        return hits["t_hit"].numpy().astype(np.float64)
+        hits = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
+        return np.asarray(hits["t_hit"].numpy(), dtype=np.float64)
 
     def clearance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """The distance from each ``(n, 2)`` point to the nearest wall or obstacle edge."""
@@ -61,4 +63,5 @@ class WorldScene:
         q = np.empty((n, 3), dtype=np.float32)
         q[:, 0:2] = points
         q[:, 2] = self.z
-        return self.scene.compute_distance(o3d.core.Tensor(q)).numpy().astype(np.float64)
+        distance = self.scene.compute_distance(o3d.core.Tensor.from_numpy(q))
+        return np.asarray(distance.numpy(), dtype=np.float64)

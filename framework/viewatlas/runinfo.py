@@ -1,0 +1,78 @@
+"""What every run records in its output folder: the resolved config, the seed, the plugins.
+
+``config.toml`` is the fully resolved configuration, every selected plugin's options included
+with their defaults, so ``--config OUT/config.toml`` repeats the run. ``run.json`` holds the
+seed, the command, the world, and each slot's plugins with their distributions and versions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import platform
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from viewatlas import __version__
+from viewatlas.atomic import write_json, write_text
+from viewatlas.config import Config, build_options
+from viewatlas.host import PluginHost
+from viewatlas.registry import MULTI_SLOTS, SLOTS
+
+RUN_FILE = "run.json"
+CONFIG_FILE = "config.toml"
+PLUGIN_DEFAULTS = "the defaults of the selected plugins"
+
+
+def resolved_config(config: Config, host: PluginHost) -> Config:
+    """``config`` with every selected plugin's options filled in with their defaults.
+
+    Raises:
+        ConfigError: an option the selected plugin does not have.
+        PluginError: a selected plugin name that no plugin registers.
+    """
+    values: dict[str, Any] = {}
+    for slot in SLOTS:
+        for name in config.selected(slot):
+            impl = host.implementation(slot, name)
+            table = config.plugin_table(slot, name)
+            options = build_options(impl.options, table, f"{slot} {name!r}")
+            if options is None:
+                continue
+            for key, value in dataclasses.asdict(options).items():
+                if key in table:
+                    continue
+                dotted = f"{slot}.{name}.{key}" if slot in MULTI_SLOTS else f"{slot}.{key}"
+                values[dotted] = list(value) if isinstance(value, tuple) else value
+    return config.with_values(values, source=PLUGIN_DEFAULTS) if values else config
+
+
+def write_run_info(
+    out_dir: Path,
+    config: Config,
+    host: PluginHost,
+    *,
+    command: Sequence[str],
+    plugins: Mapping[str, Any],
+    world: Mapping[str, Any],
+) -> list[Path]:
+    """Write ``config.toml`` and ``run.json`` into ``out_dir`` atomically; return their paths."""
+    resolved = resolved_config(config, host)
+    header = (
+        "# The fully resolved configuration of this run, written by viewatlas "
+        f"{__version__}.\n# Repeat the run with: --config {CONFIG_FILE}\n\n"
+    )
+    config_path = write_text(out_dir / CONFIG_FILE, header + resolved.to_toml())
+    info = {
+        "viewatlas": __version__,
+        "command": list(command),
+        "seed": config.seed,
+        "world": dict(world),
+        "plugins": dict(plugins),
+        "config_sources": sorted(set(config.sources.values())),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+    }
+    run_path = write_json(out_dir / RUN_FILE, info)
+    return [config_path, run_path]

@@ -1,0 +1,130 @@
+"""The command line as a user meets it: outputs, run records, and one-sentence errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import cv2
+import pytest
+
+from viewatlas.cli import main
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run ``viewatlas ARGS`` in a subprocess, as a user would."""
+    return subprocess.run(
+        [sys.executable, "-m", "viewatlas.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_render_writes_both_images_and_the_run_record(tmp_path: Path) -> None:
+    out = tmp_path / "render"
+    assert main(["render", "--out", str(out), "--pose", "50,12,90", "--quiet"]) == 0
+    for name in ("supervisor.png", "range.png"):
+        image = cv2.imread(str(out / name))
+        assert image is not None and image.shape[0] > 100 and image.std() > 5
+    config = tomllib.loads((out / "config.toml").read_text())
+    assert config["seed"] == 1
+    assert config["sensor"]["use"] == "range1d"
+    assert config["sensor"]["beams"] == 181  # the plugin's defaults are recorded too
+    info = json.loads((out / "run.json").read_text())
+    assert info["seed"] == 1
+    assert info["plugins"]["sensor"][0]["name"] == "range1d"
+    assert info["plugins"]["sensor"][0]["distribution"] == "viewatlas"
+    assert info["plugins"]["sensor"][0]["version"]
+    assert info["world"]["name"] == "paper"
+
+
+def test_resolved_config_repeats_the_run(tmp_path: Path) -> None:
+    first = tmp_path / "a"
+    assert main(["render", "--out", str(first), "--set", "sensor.beams=90", "--quiet"]) == 0
+    second = tmp_path / "b"
+    assert (
+        main(["render", "--out", str(second), "--config", str(first / "config.toml"), "--quiet"])
+        == 0
+    )
+    a = tomllib.loads((first / "config.toml").read_text())
+    b = tomllib.loads((second / "config.toml").read_text())
+    assert a == b and b["sensor"]["beams"] == 90
+
+
+def test_plugins_lists_every_slot_and_marks_the_selected(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["plugins"]) == 0
+    text = capsys.readouterr().out
+    for slot in (
+        "sensor",
+        "view_encoder",
+        "heavy_change",
+        "inverse_memory",
+        "loop_filters",
+        "observers",
+    ):
+        assert text.count(f"\n{slot} (") + text.startswith(f"{slot} (") == 1
+    assert "* range1d" in text and "viewatlas_plugins.range1d" in text
+    assert "* images" in text
+
+
+def test_plugins_marks_a_selection_that_does_not_exist(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["plugins", "--set", "sensor.use=range1", "--set", "observers.use=[]"]) == 0
+    text = capsys.readouterr().out
+    assert "no sensor named 'range1'" in text and "Did you mean 'range1d'?" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["render", "--set", "sensor.use=range2d"],
+            "no sensor named 'range2d'; available: 'range1d'",
+        ),
+        (["render", "--set", "sensor.beamz=3"], "unknown option 'beamz' for sensor 'range1d'"),
+        (["render", "--pose", "1,2"], "--pose '1,2' must be three numbers X,Y,DEG."),
+        (["render", "--world", "no/such/world.toml"], "no/such/world.toml"),
+        (["render", "--config", "missing.toml"], "config file missing.toml does not exist."),
+        (
+            ["render", "--set", "robot.max_turn=3"],
+            "unknown config key 'robot.max_turn' given with --set.",
+        ),
+    ],
+)
+def test_user_mistakes_exit_2_with_one_sentence(
+    args: list[str], message: str, tmp_path: Path
+) -> None:
+    result = run(*args, "--out", str(tmp_path / "out")) if args[0] == "render" else run(*args)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("viewatlas: error: ")
+    assert message in lines[0]
+
+
+def test_render_inside_an_obstacle_is_refused(tmp_path: Path) -> None:
+    result = run("render", "--pose", "-5,50,0", "--out", str(tmp_path / "o"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+
+
+def test_world_random_then_check(tmp_path: Path) -> None:
+    path = tmp_path / "w.toml"
+    assert main(["world", "random", "--seed", "3", "--out", str(path)]) == 0
+    assert path.read_text().startswith("#")
+    assert main(["world", "check", str(path)]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\n')
+    result = run("world", "check", str(bad))
+    assert result.returncode == 2 and str(bad) in result.stderr and "Traceback" not in result.stderr
+
+
+def test_check_plugin_passes_on_the_default_sensor_and_fails_on_unknown() -> None:
+    result = run("check-plugin", "range1d")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "FAIL" not in result.stdout
+    assert run("check-plugin", "no-such-plugin").returncode != 0

@@ -1,0 +1,96 @@
+"""The documentation stays true: its commands, config snippets and key tables are checked."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from viewatlas.cli import build_parser
+from viewatlas.config import default_text, load_config
+from viewatlas.host import PluginHost
+from viewatlas.registry import SLOTS
+from viewatlas.runinfo import resolved_config
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def blocks(path: Path, language: str) -> list[str]:
+    """The fenced code blocks of ``language`` in a Markdown file."""
+    return re.findall(rf"```{language}\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def test_quick_start_is_exactly_the_two_commands() -> None:
+    readme = (ROOT / "README.md").read_text()
+    quick = readme.split("## Quick start", 1)[1]
+    assert blocks_of(quick, "sh")[0].split() == ["make", "demo", "make", "test"]
+
+
+def blocks_of(text: str, language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", text, flags=re.S)
+
+
+def subcommands() -> set[str]:
+    parser = build_parser()
+    action = next(a for a in parser._actions if a.dest == "command")
+    return set(action.choices)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_documented_command_exists(doc: Path) -> None:
+    known = subcommands()
+    for command in re.findall(r"`viewatlas ([a-z][a-z-]+)", doc.read_text()):
+        assert command in known, f"{doc.name} documents `viewatlas {command}`, which does not exist"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_documented_set_override_is_accepted(doc: Path) -> None:
+    host = PluginHost()
+    for key, value in re.findall(r"--set ([a-z_.]+)=(\S+?)[`\s]", doc.read_text()):
+        slot = key.split(".")[0]
+        if slot in SLOTS and key.endswith("use") and value not in host.registry(slot):
+            continue  # naming a plugin that a reader may not have installed
+        config = load_config(None, [f"{key}={value}"])
+        resolved_config(config, host)
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_documented_config_snippet_loads(doc: Path, tmp_path: Path) -> None:
+    host = PluginHost()
+    for i, text in enumerate(blocks(doc, "toml")):
+        data = tomllib.loads(text)
+        if "project" in data or ("robot" in data and "size" in data):
+            continue  # a pyproject or world snippet, checked elsewhere
+        path = tmp_path / f"snippet{i}.toml"
+        path.write_text(text)
+        resolved_config(load_config(path), host)
+
+
+def test_config_reference_lists_every_default_key_and_no_other() -> None:
+    def flatten(table: dict[str, object], prefix: str = "") -> set[str]:
+        keys: set[str] = set()
+        for key, value in table.items():
+            if isinstance(value, dict):
+                keys |= flatten(value, f"{prefix}{key}.")
+            else:
+                keys.add(f"{prefix}{key}")
+        return keys
+
+    defaults = flatten(tomllib.loads(default_text()))
+    text = (ROOT / "docs" / "config.md").read_text()
+    table = text.split("## Keys", 1)[1].split("##", 1)[0]
+    documented = set(re.findall(r"^\| `([a-z_.]+)` \|", table, flags=re.M))
+    assert documented == defaults
+
+
+def test_config_reference_lists_every_option_of_the_default_plugins() -> None:
+    host = PluginHost()
+    text = (ROOT / "docs" / "config.md").read_text()
+    for slot in ("sensor", "observers"):
+        for impl in host.registry(slot):
+            section = text.split(f"### `{impl.name}`", 1)[1].split("###", 1)[0]
+            documented = set(re.findall(r"^\| `([a-z_]+)` \|", section, flags=re.M))
+            assert documented == set(impl.default_options()), impl.name
