@@ -69,6 +69,12 @@ def test_every_documented_config_snippet_loads(doc: Path, tmp_path: Path) -> Non
         resolved_config(load_config(path), host)
 
 
+def _as_list(use: object) -> list[str]:
+    if isinstance(use, str):
+        return [use] if use else []
+    return [str(u) for u in use] if isinstance(use, list) else []
+
+
 def test_config_reference_lists_every_default_key_and_no_other() -> None:
     def flatten(table: dict[str, object], prefix: str = "") -> set[str]:
         keys: set[str] = set()

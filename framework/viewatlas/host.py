@@ -40,11 +40,12 @@ PROTOCOLS: dict[str, type] = {
 
 @dataclass(frozen=True)
 class LoadedPlugin:
-    """A plugin the host registered, and where it comes from."""
+    """A plugin the host registered (the module or object itself), and where it comes from."""
 
     name: str
     module: str
     provenance: Provenance
+    plugin: object
 
 
 class PluginHost:
@@ -110,7 +111,7 @@ class PluginHost:
         except ValueError as exc:
             raise PluginError(f"plugin {name!r} cannot be registered: {exc}") from None
         module = plugin.__name__ if isinstance(plugin, ModuleType) else type(plugin).__module__
-        self._loaded.append(LoadedPlugin(name, module, provenance))
+        self._loaded.append(LoadedPlugin(name, module, provenance, plugin))
 
     def _check_hook_names(self) -> None:
         """Turn a hook that matches no spec (a misspelt name) into an error naming it."""

@@ -1,0 +1,121 @@
+"""The pytest face of the kit: :func:`parametrize_with_checks`.
+
+Use it in a plugin's own test suite::
+
+    from viewatlas.testing import parametrize_with_checks
+    import my_plugin
+
+    @parametrize_with_checks([my_plugin])
+    def test_conformance(plugin, check):
+        check(plugin)
+
+Each (plugin, check) pair becomes one test with a readable id such as
+``my-sensor-check_sensor_bearings_increasing``. A check that does not apply is a skipped test
+with its reason; an expected failure is declared and becomes an ``xfail`` (strict: when it
+starts passing, the test fails so the declaration gets removed). pytest is imported only when
+the decorator is built, so the kit itself imports without it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeVar
+
+from viewatlas.testing.report import PlannedCheck, PluginTarget, plan_checks, resolve_plugin
+from viewatlas.testing.report import run_planned as _run_planned
+
+if TYPE_CHECKING:
+    from viewatlas.host import PluginHost
+    from viewatlas.sim.world import World
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+ExpectedFailures = Mapping[str, str] | Callable[[PluginTarget], Mapping[str, str]]
+"""Check names (or test ids) mapped to why they are expected to fail, or a function of the
+plugin giving such a mapping."""
+
+
+@dataclass(frozen=True)
+class PluginCheck:
+    """One check bound to the plugin it was collected for; call it as ``check(plugin)``.
+
+    ``plugin`` is what was given to :func:`parametrize_with_checks` (an object or a name);
+    the check runs on the plugin it resolved to at collection time.
+    """
+
+    planned: PlannedCheck
+    target: PluginTarget
+    world: World | None = None
+
+    @property
+    def name(self) -> str:
+        """The check's name (a ``check_*`` function)."""
+        return self.planned.name
+
+    def __call__(self, plugin: object) -> None:
+        """Run the check.
+
+        Raises:
+            ConformanceError: the plugin fails it.
+        """
+        _run_planned(self.planned, self.target, self.world)
+
+    def __repr__(self) -> str:
+        return f"PluginCheck({self.planned.id})"
+
+
+def parametrize_with_checks(
+    plugins: Iterable[object],
+    *,
+    expected_failures: ExpectedFailures | None = None,
+    host: PluginHost | None = None,
+    world: World | None = None,
+) -> Callable[[_F], _F]:
+    """A pytest decorator parametrizing ``test(plugin, check)`` over every check of each plugin.
+
+    Args:
+        plugins: plugin objects (modules) or names of registered implementations or plugins.
+        expected_failures: ``{check name or test id: reason}`` (or a function of the plugin
+            giving one); each becomes a strict ``xfail`` mark with the reason.
+        host: where names are looked up; a fresh :class:`~viewatlas.host.PluginHost` when
+            ``None``.
+        world: the world sensors are checked in; the paper world when ``None``.
+
+    Returns:
+        ``pytest.mark.parametrize("plugin, check", ...)`` with ids like
+        ``"range1d-check_sensor_bearings_increasing"``.
+    """
+    import pytest
+
+    from viewatlas.testing.checks import ConformanceError
+
+    plugins = list(plugins)
+    if host is None and any(isinstance(p, str) for p in plugins):
+        from viewatlas.host import PluginHost
+
+        host = PluginHost()
+    params = []
+    for plugin in plugins:
+        target = resolve_plugin(plugin, host)
+        if callable(expected_failures):
+            expected: Mapping[str, str] = expected_failures(target)
+        else:
+            expected = expected_failures or {}
+        for planned in plan_checks(target):
+            marks = []
+            if planned.skip is not None:
+                marks.append(pytest.mark.skip(reason=planned.skip))
+            reason = expected.get(planned.id, expected.get(planned.name))
+            if reason is not None:
+                marks.append(pytest.mark.xfail(reason=reason, raises=ConformanceError, strict=True))
+            params.append(
+                pytest.param(
+                    plugin, PluginCheck(planned, target, world), id=planned.id, marks=marks
+                )
+            )
+    decorator: Callable[[_F], _F] = pytest.mark.parametrize("plugin, check", params)
+    return decorator
+
+
+__all__ = ["ExpectedFailures", "PluginCheck", "parametrize_with_checks"]

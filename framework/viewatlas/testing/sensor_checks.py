@@ -1,0 +1,820 @@
+"""Conformance checks of the ``sensor`` slot (:class:`viewatlas.sim.contracts.Sensor`).
+
+A sensor must give float64 ranges of a fixed shape, strictly increasing bearings inside its
+field of view, no NaN, no-return beams as its :class:`~viewatlas.sim.contracts.SensorInfo`
+declares, the same views for the same seed, and must not change what it is given.
+
+Checks of one built sensor take ``(sensor, poses=None)``; checks that need to build sensors
+themselves take ``(impl_or_factory, options=None, *, world=None)``. Both default to the paper
+world and a few fixed collision-free poses of it (:func:`sensor_poses`). Build a sensor for
+your own checks with :func:`make_sensor`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import weakref
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, get_args
+
+import numpy as np
+from matplotlib.path import Path as PolygonPath
+from numpy.typing import NDArray
+
+from viewatlas.config import build_options
+from viewatlas.contracts import NoReturn, View, ViewBatch
+from viewatlas.errors import PluginError, UserError
+from viewatlas.host import check_contract
+from viewatlas.registry import Implementation
+from viewatlas.seeding import rng_for
+from viewatlas.sim.compass import Compass
+from viewatlas.sim.contracts import Sensor, SensorContext, SensorInfo
+from viewatlas.sim.pose import Pose
+from viewatlas.sim.scene import WorldScene
+from viewatlas.sim.world import World
+from viewatlas.testing.checks import ConformanceError, slot_check
+
+SensorSource = Implementation | Callable[..., Any]
+"""A registered sensor implementation, or a bare factory ``factory(options, context)``."""
+
+COMPASS_NOISE_DEG = 2.0
+"""The noise of the virtual compass the kit gives sensors (degrees)."""
+
+BATCH_TOLERANCE = 1e-9
+"""How far a batch view may differ from the single view at the same pose."""
+
+MISS_MARGIN = 1.05
+"""A beam whose true distance exceeds ``MISS_MARGIN * max_range`` must be a no-return."""
+
+
+# -- worlds, scenes, poses -------------------------------------------------------------------
+
+
+@functools.cache
+def paper_world() -> World:
+    """The embedded paper world, the kit's default (loaded once)."""
+    from viewatlas.sim.world import load_world
+
+    world: World = load_world("paper")
+    return world
+
+
+_SCENES: weakref.WeakKeyDictionary[World, WorldScene] = weakref.WeakKeyDictionary()
+
+
+def world_scene(world: World) -> WorldScene:
+    """The ray-casting scene of ``world``, built once per world and shared."""
+    scene = _SCENES.get(world)
+    if scene is None:
+        scene = _SCENES[world] = WorldScene(world)
+    return scene
+
+
+_POSES: weakref.WeakKeyDictionary[World, NDArray[np.float64]] = weakref.WeakKeyDictionary()
+
+_HEADINGS = (0.4, 2.3, -1.9, 4.0, -3.6, 1.1, 5.5, -0.7)
+# Some headings lie outside [-pi, pi): a sensor that wraps them in place changes its input.
+
+
+def sensor_poses(world: World | None = None, count: int = 6) -> NDArray[np.float64]:
+    """A few fixed collision-free poses of ``world`` spread over it, rows ``[x, y, heading]``.
+
+    The first is the robot's start pose. The others are chosen deterministically: among the
+    points of a grid that lie outside every obstacle with a clearance of at least twice the
+    robot's radius, each next one is the farthest from those already chosen. Some headings lie
+    outside ``[-pi, pi)`` on purpose. Every call returns a fresh writeable array.
+
+    Args:
+        world: the world; the paper world when ``None``.
+        count: how many poses (at most 1 + the number of free grid points).
+    """
+    world = paper_world() if world is None else world
+    cached = _POSES.get(world)
+    if cached is None or cached.shape[0] < count:
+        cached = _POSES[world] = _spread_poses(world, max(count, len(_HEADINGS)))
+    return np.array(cached[:count], dtype=np.float64)
+
+
+def _spread_poses(world: World, count: int) -> NDArray[np.float64]:
+    margin = 2.0 * world.robot.radius
+    axis = np.linspace(margin, world.size - margin, 25)
+    gx, gy = np.meshgrid(axis, axis)
+    points = np.column_stack([gx.ravel(), gy.ravel()])
+    free = world_scene(world).clearance(points) >= margin
+    for polygon in world.obstacles:
+        free &= ~PolygonPath(polygon).contains_points(points)
+    points = points[free]
+    start = world.robot.start
+    chosen = [np.array([start.x, start.y])]
+    nearest = np.linalg.norm(points - chosen[0], axis=1)
+    while len(chosen) < count and points.shape[0] and nearest.max() > 0.0:
+        index = int(np.argmax(nearest))
+        chosen.append(points[index])
+        nearest = np.minimum(nearest, np.linalg.norm(points - points[index], axis=1))
+    headings = [start.heading] + [_HEADINGS[i % len(_HEADINGS)] for i in range(len(chosen) - 1)]
+    return np.column_stack([np.array(chosen), np.array(headings)])
+
+
+# -- building sensors ------------------------------------------------------------------------
+
+
+def make_context(
+    *, seed: int = 0, world: World | None = None, compass: bool = True
+) -> SensorContext:
+    """The :class:`SensorContext` the kit builds sensors with.
+
+    Args:
+        seed: the run's seed; the sensor's generator is ``rng_for(seed, "sensor")``.
+        world: the world; the paper world when ``None``.
+        compass: whether to give the sensor a virtual compass (noise 2 degrees, seeded).
+    """
+    world = paper_world() if world is None else world
+    return SensorContext(
+        world=world,
+        scene=world_scene(world),
+        rng=rng_for(seed, "sensor"),
+        compass=Compass(COMPASS_NOISE_DEG, rng_for(seed, "compass")) if compass else None,
+        seed=seed,
+    )
+
+
+def _source(impl_or_factory: SensorSource) -> tuple[Callable[..., Any], type | None, str]:
+    if isinstance(impl_or_factory, Implementation):
+        impl = impl_or_factory
+        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
+    factory = impl_or_factory
+    options = getattr(factory, "Options", None)
+    name = getattr(factory, "__qualname__", repr(factory))
+    return factory, options if isinstance(options, type) else None, f"sensor {name!r}"
+
+
+def _options(options_type: type | None, options: object, where: str) -> Any:
+    if options is None:
+        return options_type() if options_type is not None else None
+    if isinstance(options, Mapping):
+        try:
+            return build_options(options_type, options, where)
+        except UserError as exc:
+            raise ConformanceError(f"{where}: {exc}") from None
+    return options
+
+
+def make_sensor(
+    impl_or_factory: SensorSource,
+    options: object = None,
+    *,
+    seed: int = 0,
+    world: World | None = None,
+    compass: bool = True,
+) -> Sensor:
+    """Build a sensor the way a run would, for checking it.
+
+    Args:
+        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives
+            the default options).
+        options: an options instance, a mapping of option values (checked like a config
+            table), or ``None`` for the defaults.
+        seed: the seed of the sensor's and the compass's generators.
+        world: the world; the paper world when ``None``.
+        compass: whether the sensor gets a virtual compass.
+
+    Raises:
+        ConformanceError: the factory raised, or built something that is not a sensor.
+    """
+    factory, options_type, where = _source(impl_or_factory)
+    opts = _options(options_type, options, where)
+    context = make_context(seed=seed, world=world, compass=compass)
+    try:
+        sensor = factory(opts, context)
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
+            f"{exc}; it must build from its default options and a SensorContext."
+        ) from None
+    try:
+        check_contract("sensor", where, sensor)
+    except PluginError as exc:
+        raise ConformanceError(
+            f"{exc} A sensor needs info, sense(pose) and sense_batch(poses)."
+        ) from None
+    result: Sensor = sensor
+    return result
+
+
+# -- reading views ---------------------------------------------------------------------------
+
+
+def _info(sensor: Sensor) -> SensorInfo:
+    info = sensor.info
+    if not isinstance(info, SensorInfo):
+        raise ConformanceError(
+            f"sensor.info is a {type(info).__name__}; return a viewatlas.sim.contracts.SensorInfo."
+        )
+    return info
+
+
+def _sense_all(sensor: Sensor, poses: NDArray[np.float64], *, keep: bool = True) -> list[View]:
+    """The views at ``poses``, one ``sense`` call each.
+
+    With ``keep``, each view's ranges are copied as it comes, so that a sensor reusing a
+    buffer fails only :func:`check_sensor_views_stay_unchanged`, not every check.
+    """
+    views = []
+    for row in poses:
+        pose = Pose(float(row[0]), float(row[1]), float(row[2]))
+        try:
+            view = sensor.sense(pose)
+        except Exception as exc:
+            raise ConformanceError(
+                f"sense({pose}) raised {type(exc).__name__}: {exc}; a sensor must see from any "
+                f"collision-free pose."
+            ) from None
+        if not isinstance(view, View):
+            raise ConformanceError(
+                f"sense() returned a {type(view).__name__}; return a viewatlas.contracts.View."
+            )
+        if keep and isinstance(view.ranges, np.ndarray):
+            view = View(
+                view.ranges.copy(), view.bearings, view.max_range, view.no_return, view.compass
+            )
+        views.append(view)
+    return views
+
+
+def _sense_batch(sensor: Sensor, poses: NDArray[np.float64]) -> ViewBatch:
+    try:
+        batch = sensor.sense_batch(poses)
+    except Exception as exc:
+        raise ConformanceError(
+            f"sense_batch() of {poses.shape[0]} poses raised {type(exc).__name__}: {exc}; it "
+            f"takes a float64 array of rows [x, y, heading]."
+        ) from None
+    if not isinstance(batch, ViewBatch):
+        raise ConformanceError(
+            f"sense_batch() returned a {type(batch).__name__}; return a "
+            f"viewatlas.contracts.ViewBatch."
+        )
+    return batch
+
+
+def _poses(poses: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    return sensor_poses() if poses is None else np.array(poses, dtype=np.float64)
+
+
+# -- checks of one built sensor --------------------------------------------------------------
+
+
+def check_sensor_info(sensor: Sensor) -> None:
+    """Check that ``sensor.info`` is a :class:`SensorInfo` of sane types and values.
+
+    Raises:
+        ConformanceError: a field has the wrong type or an impossible value, or ``info``
+            changes between two reads.
+    """
+    info = _info(sensor)
+    if not isinstance(info.beams, int) or isinstance(info.beams, bool) or info.beams < 1:
+        raise ConformanceError(f"info.beams is {info.beams!r}; it must be an int >= 1.")
+    if not isinstance(info.fov, float) or not 0.0 < info.fov <= 2.0 * math.pi + 1e-12:
+        raise ConformanceError(
+            f"info.fov is {info.fov!r}; it must be a float in radians in (0, 2 pi]."
+        )
+    if not isinstance(info.max_range, float) or not (
+        math.isfinite(info.max_range) and info.max_range > 0.0
+    ):
+        raise ConformanceError(
+            f"info.max_range is {info.max_range!r}; it must be a finite float > 0."
+        )
+    if info.no_return not in get_args(NoReturn):
+        raise ConformanceError(
+            f"info.no_return is {info.no_return!r}; it must be 'inf' or 'max_range'."
+        )
+    if not isinstance(info.compass, bool):
+        raise ConformanceError(f"info.compass is {info.compass!r}; it must be True or False.")
+    if sensor.info != info:
+        raise ConformanceError("info changes between two reads; a sensor's info is fixed.")
+
+
+def check_sensor_view_shape_and_dtype(
+    sensor: Sensor, poses: NDArray[np.float64] | None = None
+) -> None:
+    """Check shapes and dtypes: float64 ranges and bearings of ``info.beams`` each.
+
+    Bearings must lie in ``[-fov/2, fov/2]`` and be the same for every view; single views and
+    batches must agree with :attr:`info` on the beam count, the max range and ``no_return``.
+
+    Raises:
+        ConformanceError: a view has the wrong shape, dtype or declared values.
+    """
+    poses = _poses(poses)
+    info = _info(sensor)
+    views = _sense_all(sensor, poses)
+    first = views[0]
+    for i, view in enumerate(views):
+        at = f"the view at pose {i}"
+        _check_array(f"{at}: ranges", view.ranges, (info.beams,))
+        _check_array(f"{at}: bearings", view.bearings, (info.beams,))
+        half = 0.5 * info.fov + 1e-9
+        bearings = view.bearings
+        if not np.all(np.isfinite(bearings)) or bearings.min() < -half or bearings.max() > half:
+            raise ConformanceError(
+                f"{at}: bearings span [{bearings.min():.6g}, {bearings.max():.6g}] rad, outside "
+                f"[-fov/2, fov/2] = [{-info.fov / 2:.6g}, {info.fov / 2:.6g}]; give bearings "
+                f"relative to the heading, inside the declared field of view."
+            )
+        if not np.array_equal(bearings, first.bearings):
+            raise ConformanceError(
+                f"{at}: bearings differ from those of the view at pose 0; a sensor's beams "
+                f"are fixed."
+            )
+        _check_declared(at, view.max_range, view.no_return, info)
+    batch = _sense_batch(sensor, poses)
+    n = poses.shape[0]
+    _check_array("sense_batch(): ranges", batch.ranges, (n, info.beams))
+    _check_array("sense_batch(): bearings", batch.bearings, (info.beams,))
+    if len(batch) != n:
+        raise ConformanceError(f"sense_batch() of {n} poses has len {len(batch)}.")
+    if not np.array_equal(batch.bearings, first.bearings):
+        raise ConformanceError(
+            "sense_batch(): bearings differ from those of sense(); a sensor's beams are fixed."
+        )
+    _check_declared("sense_batch()", batch.max_range, batch.no_return, info)
+
+
+def _check_array(what: str, array: object, shape: tuple[int, ...]) -> None:
+    if not isinstance(array, np.ndarray):
+        raise ConformanceError(f"{what} is a {type(array).__name__}; return a numpy array.")
+    if array.dtype != np.float64:
+        raise ConformanceError(
+            f"{what} have dtype {array.dtype}; return float64 (np.asarray(x, dtype=np.float64))."
+        )
+    if array.shape != shape:
+        raise ConformanceError(
+            f"{what} have shape {array.shape}, expected {shape} (info.beams = {shape[-1]})."
+        )
+
+
+def _check_declared(at: str, max_range: float, no_return: str, info: SensorInfo) -> None:
+    if max_range != info.max_range:
+        raise ConformanceError(
+            f"{at}: max_range is {max_range!r} but info.max_range is {info.max_range!r}; they "
+            f"must be equal."
+        )
+    if no_return != info.no_return:
+        raise ConformanceError(
+            f"{at}: no_return is {no_return!r} but info.no_return is {info.no_return!r}; they "
+            f"must be equal."
+        )
+
+
+def check_sensor_bearings_increasing(
+    sensor: Sensor, poses: NDArray[np.float64] | None = None
+) -> None:
+    """Check that the bearings of every view are strictly increasing (counter-clockwise).
+
+    Raises:
+        ConformanceError: two neighbouring bearings are equal or decrease.
+    """
+    poses = _poses(poses)
+    bearings = [v.bearings for v in _sense_all(sensor, poses[:1])]
+    bearings.append(_sense_batch(sensor, poses[:2]).bearings)
+    for b in bearings:
+        step = np.diff(np.asarray(b, dtype=np.float64))
+        bad = np.flatnonzero(~(step > 0.0))
+        if bad.size:
+            j = int(bad[0])
+            raise ConformanceError(
+                f"bearings are not strictly increasing: beam {j} is at {b[j]:.6g} rad and beam "
+                f"{j + 1} at {b[j + 1]:.6g} rad; order beams counter-clockwise, from -fov/2 to "
+                f"fov/2 (reverse both bearings and ranges if you scan clockwise)."
+            )
+
+
+def check_sensor_no_nan(sensor: Sensor, poses: NDArray[np.float64] | None = None) -> None:
+    """Check that no view holds NaN, single or batch.
+
+    Raises:
+        ConformanceError: a range or bearing is NaN; the message names the pose and beams.
+    """
+    poses = _poses(poses)
+    views = _sense_all(sensor, poses)
+    batch = _sense_batch(sensor, poses)
+    rows = [(f"the view at pose {i}", v.ranges) for i, v in enumerate(views)]
+    rows += [(f"sense_batch() row {i}", r) for i, r in enumerate(np.asarray(batch.ranges))]
+    rows += [("bearings", views[0].bearings), ("sense_batch() bearings", batch.bearings)]
+    for at, values in rows:
+        nan = np.flatnonzero(np.isnan(np.asarray(values, dtype=np.float64)))
+        if nan.size:
+            raise ConformanceError(
+                f"{at} holds NaN at beams {nan[:8].tolist()}; report a beam with no return as "
+                f"inf or max_range, as info.no_return declares, never NaN."
+            )
+
+
+def check_sensor_compass(sensor: Sensor, poses: NDArray[np.float64] | None = None) -> None:
+    """Check that views carry a float compass reading exactly when ``info.compass`` is set.
+
+    Raises:
+        ConformanceError: a reading is missing, present when undeclared, not a finite float
+            in ``[-pi, pi]``, or a batch's readings are not a float64 array of one per view.
+    """
+    poses = _poses(poses)
+    info = _info(sensor)
+    views = _sense_all(sensor, poses)
+    batch = _sense_batch(sensor, poses)
+    if not info.compass:
+        for i, view in enumerate(views):
+            if view.compass is not None:
+                raise ConformanceError(
+                    f"the view at pose {i} has compass {view.compass!r} but info.compass is "
+                    f"False; set compass=None, or declare info.compass=True."
+                )
+        if batch.compass is not None:
+            raise ConformanceError(
+                "sense_batch() has compass readings but info.compass is False; set "
+                "compass=None, or declare info.compass=True."
+            )
+        return
+    for i, view in enumerate(views):
+        c = view.compass
+        if not isinstance(c, float) or not (math.isfinite(c) and abs(c) <= math.pi + 1e-12):
+            raise ConformanceError(
+                f"the view at pose {i} has compass {c!r} but info.compass is True; give the "
+                f"heading reading as a float in [-pi, pi] (context.compass.read(heading))."
+            )
+    readings = batch.compass
+    n = poses.shape[0]
+    if (
+        not isinstance(readings, np.ndarray)
+        or readings.dtype != np.float64
+        or readings.shape != (n,)
+        or not np.all(np.isfinite(readings))
+        or np.abs(readings).max() > math.pi + 1e-12
+    ):
+        raise ConformanceError(
+            f"sense_batch() compass is {readings!r} but info.compass is True; give one float64 "
+            f"reading in [-pi, pi] per pose, shape ({n},) (context.compass.read_many)."
+        )
+
+
+def check_sensor_does_not_mutate_input(
+    sensor: Sensor, poses: NDArray[np.float64] | None = None
+) -> None:
+    """Check that ``sense_batch`` leaves the pose array it is given unchanged and writeable.
+
+    Raises:
+        ConformanceError: the array's values or its writeable flag changed.
+    """
+    given = _poses(poses)
+    before = given.copy()
+    _sense_batch(sensor, given)
+    if not np.array_equal(given, before):
+        rows = np.flatnonzero(np.any(given != before, axis=1))
+        raise ConformanceError(
+            f"sense_batch() changed the poses it was given (rows {rows[:8].tolist()}, e.g. "
+            f"{before[rows[0]].tolist()} became {given[rows[0]].tolist()}); work on a copy "
+            f"(wrap headings into a new array, never in place)."
+        )
+    if not given.flags.writeable:
+        raise ConformanceError(
+            "sense_batch() made the pose array it was given read-only; leave the caller's "
+            "array as it was."
+        )
+
+
+def check_sensor_views_stay_unchanged(
+    sensor: Sensor, poses: NDArray[np.float64] | None = None
+) -> None:
+    """Check that a view does not change when the sensor senses again.
+
+    A sensor that fills a reused buffer and hands it out changes the views it gave before.
+
+    Raises:
+        ConformanceError: an earlier view's ranges changed after later calls.
+    """
+    poses = _poses(poses)
+    views = _sense_all(sensor, poses[:1], keep=False)
+    kept = np.array(views[0].ranges, copy=True)
+    batch = _sense_batch(sensor, poses[1:3])
+    kept_batch = np.array(batch.ranges, copy=True)
+    _sense_all(sensor, poses[1:])
+    _sense_batch(sensor, poses[::-1])
+    if not np.array_equal(views[0].ranges, kept, equal_nan=True):
+        raise ConformanceError(
+            "a view's ranges changed when the sensor sensed again; return a fresh array for "
+            "every view, never a buffer the sensor reuses."
+        )
+    if not np.array_equal(batch.ranges, kept_batch, equal_nan=True):
+        raise ConformanceError(
+            "a batch's ranges changed when the sensor sensed again; return a fresh array for "
+            "every batch, never a buffer the sensor reuses."
+        )
+
+
+# -- checks that build sensors ---------------------------------------------------------------
+
+
+def check_sensor_builds(
+    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that the sensor builds from its default options, with and without a compass.
+
+    Raises:
+        ConformanceError: the factory raised, or built something that lacks ``info``,
+            ``sense`` or ``sense_batch``.
+    """
+    make_sensor(impl_or_factory, options, world=world, compass=True)
+    make_sensor(impl_or_factory, options, world=world, compass=False)
+
+
+def check_sensor_deterministic(
+    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that two sensors built with the same seed give identical views.
+
+    Both sense the same sequence of poses, one at a time and then as a batch.
+
+    Raises:
+        ConformanceError: a view differs; the sensor draws random numbers from somewhere
+            other than ``context.rng`` (``random.random``, an unseeded ``default_rng()``).
+    """
+    poses = sensor_poses(world)
+    a = make_sensor(impl_or_factory, options, seed=7, world=world)
+    b = make_sensor(impl_or_factory, options, seed=7, world=world)
+    views_a, views_b = _sense_all(a, poses), _sense_all(b, poses)
+    batch_a, batch_b = _sense_batch(a, poses), _sense_batch(b, poses)
+    pairs = list(zip(views_a, views_b, strict=True))
+    pairs += [(batch_a[i], batch_b[i]) for i in range(poses.shape[0])]
+    for i, (va, vb) in enumerate(pairs):
+        if not _same_view(va, vb):
+            at = f"pose {i}" if i < poses.shape[0] else f"batch row {i - poses.shape[0]}"
+            raise ConformanceError(
+                f"two sensors built with the same seed give different views at {at} "
+                f"({_first_difference(va, vb)}); draw every random number from context.rng "
+                f"(never random.random or an unseeded np.random.default_rng())."
+            )
+
+
+def check_sensor_seed_independent(
+    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that a sensor declaring ``"deterministic"`` gives ranges that ignore the seed.
+
+    ``"deterministic"`` declares a noise-free measurement model (with the default options):
+    the ranges depend on the pose only. Sensors built with two different seeds must give
+    identical ranges; compass readings, noisy by design, are not compared.
+
+    Raises:
+        ConformanceError: the ranges change with the seed.
+    """
+    poses = sensor_poses(world)
+    a = _sense_all(make_sensor(impl_or_factory, options, seed=1, world=world), poses)
+    b = _sense_all(make_sensor(impl_or_factory, options, seed=2, world=world), poses)
+    for i, (va, vb) in enumerate(zip(a, b, strict=True)):
+        if not np.array_equal(va.ranges, vb.ranges, equal_nan=True):
+            raise ConformanceError(
+                f"sensors built with seeds 1 and 2 give different ranges at pose {i} "
+                f"({_first_difference(va, vb, compass=False)}) but the sensor declares "
+                f"'deterministic'; make the default options noise-free, or do not declare "
+                f"'deterministic'."
+            )
+
+
+def _same_view(a: View, b: View) -> bool:
+    """Exact equality of two views; NaN equals NaN (check_sensor_no_nan reports NaN)."""
+    return (
+        a.max_range == b.max_range
+        and a.no_return == b.no_return
+        and a.compass == b.compass
+        and np.array_equal(a.bearings, b.bearings, equal_nan=True)
+        and np.array_equal(a.ranges, b.ranges, equal_nan=True)
+    )
+
+
+def _first_difference(a: View, b: View, *, compass: bool = True) -> str:
+    if compass and a.compass != b.compass:
+        return f"compass {a.compass!r} vs {b.compass!r}"
+    if a.ranges.shape == b.ranges.shape:
+        same = np.isclose(a.ranges, b.ranges, rtol=0.0, atol=0.0, equal_nan=True)
+        diff = np.flatnonzero(~same)
+        if diff.size:
+            j = int(diff[0])
+            return f"beam {j}: {float(a.ranges[j])!r} vs {float(b.ranges[j])!r}"
+    return "bearings, shapes or declared values"
+
+
+def check_sensor_batch_matches_single(
+    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that ``sense_batch`` gives what ``sense`` gives pose by pose (within 1e-9).
+
+    Two sensors are built with the same seed; one senses the poses one at a time, the other
+    as one batch. A noisy sensor passes when it draws its noise in pose order.
+
+    Raises:
+        ConformanceError: a batch row differs from the single view at the same pose.
+    """
+    poses = sensor_poses(world)
+    single = _sense_all(make_sensor(impl_or_factory, options, seed=3, world=world), poses)
+    batch = _sense_batch(make_sensor(impl_or_factory, options, seed=3, world=world), poses)
+    for i, view in enumerate(single):
+        row = batch[i]
+        close = view.ranges.shape == row.ranges.shape and np.allclose(
+            view.ranges, row.ranges, rtol=0.0, atol=BATCH_TOLERANCE, equal_nan=True
+        )
+        if not close:
+            raise ConformanceError(
+                f"sense_batch() row {i} differs from sense() at the same pose "
+                f"({_first_difference(view, row)}); a batch must give the views a loop of "
+                f"sense() gives (draw noise in pose order), or do not declare 'batch'."
+            )
+        if (view.compass is None) != (row.compass is None) or (
+            view.compass is not None
+            and row.compass is not None
+            and abs(view.compass - row.compass) > BATCH_TOLERANCE
+        ):
+            raise ConformanceError(
+                f"sense_batch() row {i} has compass {row.compass!r} but sense() gives "
+                f"{view.compass!r}; read the compass in pose order (context.compass.read_many)."
+            )
+
+
+def check_sensor_no_return_declared(
+    impl_or_factory: SensorSource,
+    options: object = None,
+    *,
+    world: World | None = None,
+    capabilities: Iterable[str] | None = None,
+) -> None:
+    """Check that beams with no return read as ``info.no_return`` declares, never negative.
+
+    Every reading must be >= 0; with ``"inf"`` no finite reading exceeds max range; with
+    ``"max_range"`` no reading is ``inf`` or exceeds max range. When the sensor declares the
+    capability ``"pose"`` (it sees the world from the pose it is given), the kit also casts the
+    sensor's beams into the world itself and requires every beam whose obstacle is clearly
+    beyond max range to read exactly ``inf`` or exactly ``max_range``. If the sensor has an
+    option ``max_range``, it is set small so that some beams cannot hit.
+
+    Args:
+        impl_or_factory: the sensor implementation or factory.
+        options: its options (``None``: the defaults).
+        world: the world; the paper world when ``None``.
+        capabilities: what the sensor declares; an implementation's own when ``None``.
+
+    Raises:
+        ConformanceError: a reading breaks the declared convention.
+    """
+    if capabilities is None:
+        capabilities = (
+            impl_or_factory.capabilities if isinstance(impl_or_factory, Implementation) else ()
+        )
+    sees_pose = "pose" in set(capabilities)
+    world = paper_world() if world is None else world
+    poses = sensor_poses(world)
+    sensor = make_sensor(impl_or_factory, options, world=world)
+    views = _sense_all(sensor, poses)
+    _check_conventions(sensor, views, "with its default options")
+    if not sees_pose:
+        return
+    true = _true_distances(world, poses, views[0].bearings)
+    small = _small_options(impl_or_factory, options, true)
+    if small is not None:
+        sensor = make_sensor(impl_or_factory, small, world=world)
+        views = _sense_all(sensor, poses)
+        true = _true_distances(world, poses, views[0].bearings)
+        _check_conventions(sensor, views, f"with max_range = {small.max_range:.6g}")
+    info = _info(sensor)
+    expected = math.inf if info.no_return == "inf" else info.max_range
+    for i, view in enumerate(views):
+        miss = np.flatnonzero(true[i] > MISS_MARGIN * info.max_range)
+        wrong = miss[view.ranges[miss] != expected]
+        if wrong.size:
+            j = int(wrong[0])
+            raise ConformanceError(
+                f"at pose {i} beam {j} has nothing within max_range {info.max_range:.6g} (the "
+                f"nearest obstacle is at {true[i, j]:.6g}) but reads {float(view.ranges[j])!r}; "
+                f"info.no_return is {info.no_return!r}, so it must read exactly {expected!r}."
+            )
+
+
+def _check_conventions(sensor: Sensor, views: list[View], how: str) -> None:
+    info = _info(sensor)
+    for i, view in enumerate(views):
+        r = np.asarray(view.ranges, dtype=np.float64)
+        at = f"{how}, the view at pose {i}"
+        negative = np.flatnonzero(r < 0.0)
+        if negative.size:
+            j = int(negative[0])
+            raise ConformanceError(
+                f"{at} reads {float(r[j])!r} at beam {j}; a range is never negative."
+            )
+        if info.no_return == "inf":
+            over = np.flatnonzero(np.isfinite(r) & (r > info.max_range))
+            if over.size:
+                j = int(over[0])
+                raise ConformanceError(
+                    f"{at} reads {float(r[j])!r} at beam {j}, beyond max_range {info.max_range!r}; "
+                    f"info.no_return is 'inf', so a beam with no return must read inf."
+                )
+        else:
+            over = np.flatnonzero(~(r <= info.max_range))
+            if over.size:
+                j = int(over[0])
+                raise ConformanceError(
+                    f"{at} reads {float(r[j])!r} at beam {j}; info.no_return is 'max_range', "
+                    f"so a beam with no return must read exactly max_range "
+                    f"({info.max_range!r}), never more or inf."
+                )
+
+
+def _true_distances(
+    world: World, poses: NDArray[np.float64], bearings: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Distances to the first obstacle along each beam, cast by the kit itself."""
+    angles = poses[:, 2:3] + np.asarray(bearings, dtype=np.float64)[None, :]
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1).reshape(-1, 2)
+    origins = np.repeat(poses[:, :2], angles.shape[1], axis=0)
+    distances = world_scene(world).cast(origins, directions)
+    result: NDArray[np.float64] = distances.reshape(angles.shape)
+    return result
+
+
+def _small_options(
+    impl_or_factory: SensorSource, options: object, true: NDArray[np.float64]
+) -> Any:
+    """The sensor's options with ``max_range`` set so that about half the beams miss."""
+    _, options_type, where = _source(impl_or_factory)
+    base = _options(options_type, options, where)
+    if base is None or not dataclasses.is_dataclass(base) or isinstance(base, type):
+        return None
+    names = {f.name for f in dataclasses.fields(base)}
+    default = getattr(base, "max_range", None)
+    if "max_range" not in names or not isinstance(default, float):
+        return None
+    finite = true[np.isfinite(true)]
+    if not finite.size:
+        return None
+    return dataclasses.replace(base, max_range=float(np.median(finite)))
+
+
+# -- the catalogue ---------------------------------------------------------------------------
+
+_OneSensorCheck = Callable[[Sensor, NDArray[np.float64] | None], None]
+_BuildingCheck = Callable[..., None]
+
+
+def _register_built(check: _OneSensorCheck, *, gate: bool = False) -> None:
+    def run(impl: Implementation, world: World | None) -> None:
+        check(make_sensor(impl, world=world), sensor_poses(world))
+
+    slot_check("sensor", check.__name__, gate=gate)(run)
+
+
+def _register_building(
+    check: _BuildingCheck, *, requires: Iterable[str] = (), gate: bool = False
+) -> None:
+    def run(impl: Implementation, world: World | None) -> None:
+        check(impl, world=world)
+
+    slot_check("sensor", check.__name__, requires=requires, gate=gate)(run)
+
+
+def _run_info(impl: Implementation, world: World | None) -> None:
+    check_sensor_info(make_sensor(impl, world=world))
+
+
+_register_building(check_sensor_builds, gate=True)
+slot_check("sensor", "check_sensor_info", gate=True)(_run_info)
+_register_built(check_sensor_view_shape_and_dtype)
+_register_built(check_sensor_bearings_increasing)
+_register_built(check_sensor_no_nan)
+_register_building(check_sensor_no_return_declared)
+_register_built(check_sensor_compass)
+_register_building(check_sensor_deterministic)
+_register_building(check_sensor_seed_independent, requires=("deterministic",))
+_register_built(check_sensor_does_not_mutate_input)
+_register_built(check_sensor_views_stay_unchanged)
+_register_building(check_sensor_batch_matches_single, requires=("batch",))
+
+
+__all__ = [
+    "BATCH_TOLERANCE",
+    "check_sensor_batch_matches_single",
+    "check_sensor_builds",
+    "check_sensor_compass",
+    "check_sensor_deterministic",
+    "check_sensor_does_not_mutate_input",
+    "check_sensor_info",
+    "check_sensor_no_nan",
+    "check_sensor_no_return_declared",
+    "check_sensor_seed_independent",
+    "check_sensor_view_shape_and_dtype",
+    "check_sensor_views_stay_unchanged",
+    "make_context",
+    "make_sensor",
+    "paper_world",
+    "sensor_poses",
+    "world_scene",
+]

@@ -1,0 +1,14 @@
+"""Broken: the same sensor name is registered twice."""
+
+from __future__ import annotations
+
+from broken_plugins.correct import RingOptions, RingSensor
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+
+
+@hookimpl
+def viewatlas_register_sensor(registry: Registry) -> None:
+    """Registers "twin" twice."""
+    registry.add("twin", RingSensor, options=RingOptions)
+    registry.add("twin", RingSensor, options=RingOptions)

@@ -1,0 +1,13 @@
+"""Broken: the registration hook's name is misspelt, so it matches no spec."""
+
+from __future__ import annotations
+
+from broken_plugins.correct import RingOptions, RingSensor
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+
+
+@hookimpl
+def viewatlas_register_sensr(registry: Registry) -> None:
+    """Misspelt: should be viewatlas_register_sensor."""
+    registry.add("misspelt", RingSensor, options=RingOptions)

@@ -1,0 +1,15 @@
+"""Broken: it declares "deterministic" (noise-free) but adds seeded noise by default."""
+
+from __future__ import annotations
+
+from broken_plugins.correct import RingOptions, RingSensor
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+
+
+@hookimpl
+def viewatlas_register_sensor(registry: Registry) -> None:
+    """Register the noisy sensor with a false "deterministic"."""
+    registry.add(
+        "noisy", RingSensor, options=RingOptions, capabilities=("pose", "batch", "deterministic")
+    )
