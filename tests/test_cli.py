@@ -128,3 +128,20 @@ def test_check_plugin_passes_on_the_default_sensor_and_fails_on_unknown() -> Non
     assert result.returncode == 0, result.stdout + result.stderr
     assert "FAIL" not in result.stdout
     assert run("check-plugin", "no-such-plugin").returncode != 0
+
+
+def test_drive_follows_the_loop_and_draws_the_trajectory(tmp_path: Path) -> None:
+    out = tmp_path / "drive"
+    result = run("drive", "--laps", "1", "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "drove" in result.stdout and "(1 laps)" in result.stdout
+    commands = int(result.stdout.split("drove ")[1].split()[0])
+    assert 100 <= commands <= 125  # the paper world's lap
+    assert cv2.imread(str(out / "supervisor.png")) is not None
+    info = json.loads((out / "run.json").read_text())
+    assert info["command"][:2] == ["viewatlas", "drive"]
+
+
+def test_drive_rejects_a_non_positive_step_count(tmp_path: Path) -> None:
+    result = run("drive", "--steps", "0", "--out", str(tmp_path / "d"))
+    assert result.returncode == 2 and "--steps must be a positive number" in result.stderr

@@ -55,6 +55,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs/render"), metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
+    p = sub.add_parser(
+        "drive", help="drive the robot with a driver, sensing after every command, offscreen"
+    )
+    _add_config_options(p)
+    p.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
+    p.add_argument("--driver", choices=("loop", "random", "script"), help="default: driver.use")
+    p.add_argument("--script", metavar="FILE", help="the command file of the script driver")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps to drive")
+    group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
+    p.add_argument("--out", type=Path, default=Path("runs/drive"), metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+
     p = sub.add_parser("world", help="make or check world files")
     wsub = p.add_subparsers(dest="world_command", metavar="ACTION", required=True)
     w = wsub.add_parser("random", help="write a random valid world with a loop route")
@@ -98,6 +111,8 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         return _cmd_plugins(args, out)
     if args.command == "render":
         return _cmd_render(args, out)
+    if args.command == "drive":
+        return _cmd_drive(args, out)
     if args.command == "world":
         return _cmd_world(args, out)
     if args.command == "check-plugin":
@@ -186,6 +201,54 @@ def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
     )
     written += session.close(out_dir)
     if not args.quiet:
+        for path in written:
+            out.write(f"wrote {path}\n")
+    return 0
+
+
+def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.config import load_config
+    from viewatlas.host import PluginHost
+    from viewatlas.runinfo import write_run_info
+    from viewatlas.sim.drivers import make_driver
+    from viewatlas.sim.session import Session
+    from viewatlas.sim.world import load_world
+
+    values: dict[str, object] = {}
+    if args.world:
+        values["world"] = args.world
+    if args.driver:
+        values["driver.use"] = args.driver
+    if args.script:
+        values["driver.script"] = args.script
+    for key in ("laps", "steps"):
+        number = getattr(args, key)
+        if number is not None:
+            if number <= 0:
+                raise UserError(f"--{key} must be a positive number, not {number}.")
+            values[f"driver.{key}"] = number
+            if key == "laps":
+                values["driver.steps"] = 0
+    config = load_config(args.config, args.overrides)
+    if values:
+        config = config.with_values(values)
+    world = load_world(config.data["world"])
+    host = PluginHost()
+    session = Session(config, host, world)
+    driver = make_driver(config, world, session.simulator, session.limits)
+    steps = int(config.data["driver"]["steps"])
+    commands = session.drive(driver, total=steps or None, progress=not args.quiet)
+    written = write_run_info(
+        args.out,
+        config,
+        host,
+        command=["viewatlas", *args.argv],
+        plugins=session.describe_plugins(),
+        world={"name": world.name, "source": str(world.source) if world.source else None},
+    )
+    written += session.close(args.out)
+    if not args.quiet:
+        out.write(f"drove {commands} commands ({driver.laps_done} laps)\n")
         for path in written:
             out.write(f"wrote {path}\n")
     return 0

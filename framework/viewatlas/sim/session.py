@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from psygnal import Signal
+from tqdm import tqdm
 
 from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, View
@@ -18,6 +19,7 @@ from viewatlas.host import PluginHost
 from viewatlas.seeding import rng_for
 from viewatlas.sim.compass import Compass
 from viewatlas.sim.contracts import Observer, Sensor, SensorContext
+from viewatlas.sim.drivers import Driver
 from viewatlas.sim.events import StepDone, ViewSensed
 from viewatlas.sim.pose import Pose
 from viewatlas.sim.scene import WorldScene
@@ -99,6 +101,28 @@ class Session:
         """Execute ``command``, then read the sensor at the new pose."""
         done = self.simulator.apply(command)
         return done, self.sense()
+
+    def drive(self, driver: Driver, *, total: int | None = None, progress: bool = True) -> int:
+        """Sense, then execute the driver's commands (sensing after each) until it stops.
+
+        Args:
+            driver: where the commands come from.
+            total: the expected number of commands, for the progress bar (``None``: unknown).
+            progress: show a progress bar on standard error.
+
+        Returns:
+            The number of commands executed.
+        """
+        self.sense()
+        executed = 0
+        with tqdm(total=total, unit="cmd", disable=not progress, leave=False) as bar:
+            while (command := driver.next_command(self.simulator.pose)) is not None:
+                self.step(command)
+                executed += 1
+                bar.update(1)
+                if driver.laps_done:
+                    bar.set_postfix(laps=driver.laps_done, refresh=False)
+        return executed
 
     def close(self, out_dir: Path) -> list[Path]:
         """Let every observer write its files into ``out_dir``; return the paths written."""
