@@ -35,7 +35,9 @@ unit: $(STAMP)
 	$(BIN)/pytest
 
 bench: $(STAMP)
-	$(BIN)/python bench/sensor.py --json
+	$(BIN)/python bench/sensor.py --json --quiet
+	$(BIN)/python bench/learn.py --json --quiet
+	$(BIN)/python bench/loop_search.py --json
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache .pytest_cache .import_linter_cache

@@ -25,7 +25,7 @@ class Upper:
     def encode(self, view: Any) -> Code:
         import numpy as np
 
-        return Code("U", np.zeros((1, 1), dtype=np.float32))
+        return Code("U", np.zeros((1, 2), dtype=np.float32), fov=3.14, max_range=10.0)
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs/drive"), metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
 
+    p = sub.add_parser(
+        "learn", help="train the memory, drive the robot and learn the atlas (the main job)"
+    )
+    _add_config_options(p)
+    p.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
+    p.add_argument("--driver", choices=("loop", "random", "script"), help="default: driver.use")
+    p.add_argument("--script", metavar="FILE", help="the command file of the script driver")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps (default 10)")
+    group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
+    p.add_argument("--seed", type=int, metavar="S", help="the run's seed (default: seed)")
+    p.add_argument("--resume", type=Path, metavar="DIR", help="continue from DIR's model.json")
+    p.add_argument("--out", type=Path, metavar="DIR", help="default: runs/learn, or --resume DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+
     p = sub.add_parser("world", help="make or check world files")
     wsub = p.add_subparsers(dest="world_command", metavar="ACTION", required=True)
     w = wsub.add_parser("random", help="write a random valid world with a loop route")
@@ -113,6 +128,8 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         return _cmd_render(args, out)
     if args.command == "drive":
         return _cmd_drive(args, out)
+    if args.command == "learn":
+        return _cmd_learn(args, out)
     if args.command == "world":
         return _cmd_world(args, out)
     if args.command == "check-plugin":
@@ -206,14 +223,8 @@ def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
-    from viewatlas.host import PluginHost
-    from viewatlas.runinfo import write_run_info
-    from viewatlas.sim.drivers import make_driver
-    from viewatlas.sim.session import Session
-    from viewatlas.sim.world import load_world
-
+def _driver_values(args: argparse.Namespace) -> dict[str, object]:
+    """The config values that --world, --driver, --script, --laps and --steps set."""
     values: dict[str, object] = {}
     if args.world:
         values["world"] = args.world
@@ -227,8 +238,51 @@ def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
             if number <= 0:
                 raise UserError(f"--{key} must be a positive number, not {number}.")
             values[f"driver.{key}"] = number
-            if key == "laps":
-                values["driver.steps"] = 0
+            values["driver.steps" if key == "laps" else "driver.laps"] = 0
+    return values
+
+
+def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.config import load_config
+    from viewatlas.sim.learn_run import LearnRun
+
+    values = _driver_values(args)
+    if args.seed is not None:
+        values["seed"] = args.seed
+    config = load_config(args.config, args.overrides)
+    if values:
+        config = config.with_values(values)
+    out_dir: Path = args.out or args.resume or Path("runs/learn")
+    run = LearnRun(
+        config,
+        out_dir,
+        resume=args.resume,
+        progress=not args.quiet,
+        command=["viewatlas", *args.argv],
+    )
+    written = run.run()
+    if not args.quiet:
+        report = run.report()
+        out.write(
+            f"learnt {report['views']} views in {report['neighbourhoods_active']} neighbourhoods "
+            f"over {report['steps']} commands ({report['laps']} laps); loop closures "
+            f"{report['loop_closures']} (precision {report['loop_closure_precision']}), "
+            f"merges {report['merges']} (precision {report['merge_precision']})\n"
+        )
+        for path in written:
+            out.write(f"wrote {path}\n")
+    return 0
+
+
+def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.config import load_config
+    from viewatlas.host import PluginHost
+    from viewatlas.runinfo import write_run_info
+    from viewatlas.sim.drivers import make_driver
+    from viewatlas.sim.session import Session
+    from viewatlas.sim.world import load_world
+
+    values = _driver_values(args)
     config = load_config(args.config, args.overrides)
     if values:
         config = config.with_values(values)

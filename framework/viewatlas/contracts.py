@@ -12,9 +12,9 @@ count counter-clockwise from the robot's heading; the robot frame has x ahead, y
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, overload, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -162,23 +162,80 @@ class ViewBatch:
 # viewatlas.sim.contracts.
 
 
+STEP_UP = "U"
+"""A range discontinuity where the range jumps up in scan order (near, then far)."""
+STEP_DOWN = "D"
+"""A range discontinuity where the range jumps down in scan order (far, then near)."""
+ANGLE_TOWARD = "T"
+"""A polygon vertex pointing toward the robot (convex as seen from it: locally nearest)."""
+ANGLE_OUTWARD = "O"
+"""A polygon vertex pointing away from the robot (concave as seen from it: locally farthest)."""
+ALPHABET = STEP_UP + STEP_DOWN + ANGLE_TOWARD + ANGLE_OUTWARD
+"""The paper's alphabet of singular points."""
+
+BEARING = 0
+"""Descriptor column of a singular point's bearing (radians)."""
+RANGE = 1
+"""Descriptor column of a singular point's range (world units; a step's near range)."""
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class Code:
     """A view encoded for comparison: a string of singular points with descriptors.
 
-    ``symbols`` has one character per singular point, from the alphabet of the encoder (the
-    default encoder uses STEP_UP, STEP_DOWN, ANGLE_TOWARD, ANGLE_OUTWARD). ``descriptors`` has
-    one row per symbol (for example bearing, range, near and far range, vertex angle).
+    ``symbols`` has one character per singular point, in scan order (increasing bearing), from
+    the encoder's alphabet (the default encoder uses :data:`ALPHABET`). ``descriptors`` is a
+    read-only ``(len(symbols), k)`` float32 array, one row per symbol; every encoder puts the
+    bearing in column :data:`BEARING` and the range in column :data:`RANGE`, and may add
+    columns of its own (near and far range of a step, vertex angle, segment lengths).
+    ``fov`` and ``max_range`` are those of the view the code was made from; ``compass`` is the
+    view's compass reading (radians) or ``None``.
     """
 
     symbols: str
     descriptors: NDArray[np.float32]
+    fov: float
+    max_range: float
+    compass: float | None = None
+
+    def __post_init__(self) -> None:
+        self.descriptors.flags.writeable = False
+
+    def __len__(self) -> int:
+        return len(self.symbols)
+
+    @property
+    def bearings(self) -> NDArray[np.float32]:
+        """The bearing of every singular point."""
+        return self.descriptors[:, BEARING]
+
+    @property
+    def ranges(self) -> NDArray[np.float32]:
+        """The range of every singular point."""
+        return self.descriptors[:, RANGE]
+
+    def equals(self, other: Code) -> bool:
+        """Exact equality of symbols, descriptors, fov, max range and compass."""
+        return (
+            self.symbols == other.symbols
+            and self.fov == other.fov
+            and self.max_range == other.max_range
+            and self.compass == other.compass
+            and np.array_equal(self.descriptors, other.descriptors)
+        )
 
 
 @dataclass(frozen=True, slots=True)
 class HeavyChange:
-    """The decision of a heavy-change test: ``heavy``, its ``score`` and the editorial
-    prescription (edit operations ``(op, i, j)``) it was decided from."""
+    """The decision of a heavy-change test (THC) on two codes.
+
+    Attributes:
+        heavy: whether there is a heavy change between the two codes.
+        score: the weighted cost of the editorial prescription; heavy when above a threshold.
+        prescription: the edit operations ``(op, i, j)`` (``op`` in ``replace``, ``insert``,
+            ``delete``; ``i`` indexes the first code, ``j`` the second) the decision was made
+            from, after re-pairing.
+    """
 
     heavy: bool
     score: float
@@ -187,21 +244,138 @@ class HeavyChange:
 
 @dataclass(frozen=True, slots=True)
 class Reachability:
-    """The test on reachability: does one command lead from view a to view b?"""
+    """The test on reachability (TR): does one command lead from code a's view to code b's?
+
+    Attributes:
+        reachable: the decision.
+        command: the inverse memory's estimate of the command, or ``None`` when it has none
+            (too few matched objects).
+        residual: how far the object shifts the estimate predicts are from the observed ones
+            (radians, RMS); ``inf`` without an estimate.
+        matched: the number of singular points matched between the two codes.
+    """
 
     reachable: bool
     command: Command | None
     residual: float = math.inf
+    matched: int = 0
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class CommandPair:
-    """A cause-and-effect pair for training the inverse memory: the view ``before``, the
-    ``command`` executed, and the view ``after``."""
+    """A cause-and-effect pair for training the inverse memory: the code of the view
+    ``before``, the ``command`` executed, and the code of the view ``after``."""
 
-    before: View
+    before: Code
     command: Command
-    after: View
+    after: Code
+
+
+@dataclass(frozen=True, slots=True)
+class MemoryContext:
+    """What an inverse-memory factory gets besides its options.
+
+    Attributes:
+        limits: the command limits (a command is reachable only inside them).
+        rng: the memory's own seeded random generator.
+    """
+
+    limits: CommandLimits
+    rng: np.random.Generator
+
+
+@dataclass(frozen=True, slots=True)
+class ComponentContext:
+    """What a view-encoder or heavy-change factory gets besides its options.
+
+    Attributes:
+        limits: the command limits (for motion-aware tolerances).
+        rng: the component's own seeded random generator.
+    """
+
+    limits: CommandLimits
+    rng: np.random.Generator
+
+
+@dataclass(frozen=True, eq=False)
+class LoopFilterContext:
+    """What a loop-closure filter factory gets besides its options.
+
+    Attributes:
+        limits: the command limits.
+        rng: the filter's own seeded random generator.
+        oracle: the supervisor: ``oracle(current_view_step, candidate_view_step)`` answers
+            whether the robot's states at those two steps of the flow are the same place. It
+            is given by the simulator side when a supervisor is available, else ``None``. The
+            learning side sees only the yes or no, never a pose.
+    """
+
+    limits: CommandLimits
+    rng: np.random.Generator
+    oracle: Callable[[int, int], bool] | None = None
+
+
+class CodeSelection(Sequence[Code]):
+    """Codes picked from a store by index, without copying them (for 1e5 candidates).
+
+    Args:
+        store: the codes, indexed by RV id.
+        index: the positions in ``store`` of the selected codes, in order.
+    """
+
+    __slots__ = ("_index", "_store")
+
+    def __init__(self, store: Sequence[Code], index: NDArray[np.intp]) -> None:
+        self._store = store
+        self._index = index
+
+    def __len__(self) -> int:
+        return int(self._index.shape[0])
+
+    @overload
+    def __getitem__(self, i: int) -> Code: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> Sequence[Code]: ...
+
+    def __getitem__(self, i: int | slice) -> Code | Sequence[Code]:
+        if isinstance(i, slice):
+            return CodeSelection(self._store, self._index[i])
+        return self._store[int(self._index[i])]
+
+    def select(self, positions: NDArray[np.intp]) -> CodeSelection:
+        """The codes at ``positions`` of this selection."""
+        return CodeSelection(self._store, self._index[positions])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Candidates:
+    """Candidate old reference views of a loop closure, as parallel arrays.
+
+    Attributes:
+        ids: the RV ids, int64.
+        codes: the RV codes, one per id.
+        compass: the RVs' compass readings (radians), NaN where there is none.
+        steps: the step of the flow at which each RV was taken, int64.
+    """
+
+    ids: NDArray[np.int64]
+    codes: Sequence[Code]
+    compass: NDArray[np.float64]
+    steps: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def take(self, positions: NDArray[np.intp] | Sequence[int]) -> Candidates:
+        """The candidates at ``positions`` (indices into these arrays), in that order."""
+        index = np.asarray(positions, dtype=np.intp)
+        codes = (
+            self.codes.select(index)
+            if isinstance(self.codes, CodeSelection)
+            else [self.codes[i] for i in index]
+        )
+        return Candidates(self.ids[index], codes, self.compass[index], self.steps[index])
 
 
 @runtime_checkable
@@ -221,37 +395,48 @@ class HeavyChangeTest(Protocol):
         """Compare two codes; a code against itself is never a heavy change."""
         ...
 
+    def compare_many(self, a: Code, others: Sequence[Code]) -> list[HeavyChange]:
+        """Compare ``a`` with each of ``others`` (batched, for the loop-closure search).
+
+        Gives the same decisions as :meth:`compare` on each pair; an implementation may skip
+        the full analysis of pairs a cheap bound already proves heavy.
+        """
+        ...
+
 
 @runtime_checkable
 class InverseMemory(Protocol):
     """Slot ``inverse_memory``: inverts "command to change of view"."""
 
     def train(self, pairs: Sequence[CommandPair]) -> None:
-        """Learn from cause-and-effect pairs."""
+        """Learn from cause-and-effect pairs (replacing what was learnt before)."""
         ...
 
-    def estimate(self, a: View, b: View) -> Command | None:
+    def estimate(self, a: Code, b: Code) -> Command | None:
         """The command estimated to turn view ``a`` into view ``b``, or ``None`` if unknown."""
         ...
 
-    def reachable(self, a: View, b: View) -> Reachability:
+    def reachable(self, a: Code, b: Code) -> Reachability:
         """The test on reachability of ``b`` from ``a`` by one command."""
         ...
 
+    def state(self) -> dict[str, Any]:
+        """What was learnt, as JSON-compatible data (for the model file)."""
+        ...
 
-@dataclass(frozen=True, slots=True, eq=False)
-class Candidate:
-    """A view offered to the loop-closure filters: its id, its view and its code."""
-
-    view_id: int
-    view: View
-    code: Code
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore what :meth:`state` returned."""
+        ...
 
 
 @runtime_checkable
 class LoopFilter(Protocol):
     """Slot ``loop_filters``: narrows the candidate old views of a loop closure."""
 
-    def select(self, current: Candidate, candidates: Sequence[Candidate]) -> list[int]:
-        """Return the ids of the candidates that may close a loop with ``current``."""
+    def select(self, current: Code, current_step: int, candidates: Candidates) -> NDArray[np.intp]:
+        """The positions (into ``candidates``) of those that may close a loop with ``current``.
+
+        Must return a subset of ``range(len(candidates))`` in increasing order, and be
+        idempotent: filtering what it returned returns all of it again.
+        """
         ...

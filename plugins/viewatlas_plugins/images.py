@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from viewatlas.errors import ConfigError
 from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
-from viewatlas.sim.drawing import range_figure, save_figure, supervisor_figure
+from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, supervisor_figure
 from viewatlas.sim.events import StepDone, ViewSensed
 from viewatlas.sim.pose import Pose
 
@@ -106,9 +106,35 @@ class Images:
         if self.options.beams and latest is not None and latest.pose == pose:
             view = latest.view
         trajectory = self.trajectory if self.options.trajectory else None
+        rvs = groups = links = None
+        if session.learner is not None and session.truth is not None:
+            rvs, groups = session.truth.rv_poses(session.learner)
+            links = np.array(
+                [
+                    [*rvs[sv, :2], *rvs[tv, :2]]
+                    for _, sv, _, tv in sorted(session.learner.atlas.links())
+                ]
+            ).reshape(-1, 4)
         return supervisor_figure(
-            session.world, pose, view, trajectory=trajectory, dpi=self.options.dpi
+            session.world,
+            pose,
+            view,
+            trajectory=trajectory,
+            reference_views=rvs,
+            neighbourhoods=groups,
+            links=links,
+            dpi=self.options.dpi,
         )
+
+    def atlas(self) -> Figure | None:
+        """The neighbourhood graph (``atlas.png``), or ``None`` when nothing was learnt."""
+        learner = self._connected().learner
+        if learner is None or not learner.started:
+            return None
+        atlas = learner.atlas
+        sizes = {n.id: len(n.views) for n in atlas}
+        title = f"ATLAS: {len(atlas)} neighbourhoods, {len(atlas.views)} reference views"
+        return atlas_figure(atlas.graph, sizes, title=title, dpi=self.options.dpi)
 
     def range_image(self) -> Figure | None:
         """The latest range image (Fig. 1c), or ``None`` when no view was sensed."""
@@ -131,6 +157,9 @@ class Images:
         range_image = self.range_image()
         if range_image is not None:
             written.append(save_figure(range_image, out / "range.png"))
+        atlas = self.atlas()
+        if atlas is not None:
+            written.append(save_figure(atlas, out / "atlas.png"))
         return written
 
 

@@ -18,9 +18,11 @@ Example:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib as mpl
+import networkx as nx
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
@@ -98,6 +100,9 @@ def supervisor_figure(
     *,
     trajectory: ArrayLike | None = None,
     routes: bool = True,
+    reference_views: ArrayLike | None = None,
+    neighbourhoods: ArrayLike | None = None,
+    links: ArrayLike | None = None,
     dpi: float = 100.0,
 ) -> Figure:
     """The supervisor's top view of the workspace, like the paper's Fig. 1a.
@@ -114,6 +119,10 @@ def supervisor_figure(
         trajectory: the robot's path as an ``(n, 2)`` or ``(n, 3)`` array of positions (a
             third column, the heading, is ignored).
         routes: whether to draw the world's routes.
+        reference_views: the true poses of the RVs, ``(n, 3)``, drawn as small arrows.
+        neighbourhoods: the neighbourhood of each RV, coloured alike (:func:`group_colours`).
+        links: the links between neighbourhoods, as ``(m, 4)`` rows ``x0, y0, x1, y1`` from the
+            exit's RV to the entrance's RV.
         dpi: the figure's resolution, dots per inch.
 
     Returns:
@@ -167,6 +176,39 @@ def supervisor_figure(
             linewidth=1.2,
             label="trajectory",
         )
+    if links is not None:
+        segments = np.asarray(links, dtype=np.float64).reshape(-1, 4)
+        ax.add_collection(
+            LineCollection(
+                [((a, b), (c, d)) for a, b, c, d in segments],
+                colors="#000000",
+                linewidths=0.8,
+                linestyles=":",
+                zorder=4,
+                label="links",
+            )
+        )
+    if reference_views is not None:
+        rv = np.asarray(reference_views, dtype=np.float64).reshape(-1, 3)
+        groups = (
+            np.zeros(len(rv), dtype=np.int64)
+            if neighbourhoods is None
+            else np.asarray(neighbourhoods, dtype=np.int64)
+        )
+        arrow = 0.015 * size
+        ax.quiver(
+            rv[:, 0],
+            rv[:, 1],
+            arrow * np.cos(rv[:, 2]),
+            arrow * np.sin(rv[:, 2]),
+            color=group_colours(groups),
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.004,
+            zorder=5,
+        )
+        ax.scatter(rv[:, 0], rv[:, 1], s=9.0, c=group_colours(groups), zorder=5)
     if view is not None:
         origin = (pose.x, pose.y)
         hits, misses = beam_ends(pose, view)
@@ -210,7 +252,45 @@ def supervisor_figure(
         f"{world.name}: robot at ({pose.x:.1f}, {pose.y:.1f}), heading {pose.heading_deg:.1f}°"
     )
     if (routes and world.routes) or trajectory is not None:
-        ax.legend(loc="best", fontsize="small", framealpha=0.8)
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+    return fig
+
+
+def group_colours(groups: ArrayLike) -> NDArray[np.float64]:
+    """An RGBA colour per group id (a neighbourhood): the same id, the same colour."""
+    ids = np.asarray(groups, dtype=np.int64)
+    palette = mpl.colormaps["tab20"]
+    golden = (ids * 7) % 20  # neighbouring ids get distant colours
+    return np.asarray(palette(golden), dtype=np.float64).reshape(-1, 4)
+
+
+def atlas_figure(
+    graph: nx.DiGraph, sizes: Mapping[int, int], *, title: str = "", dpi: float = 100.0
+) -> Figure:
+    """The atlas as the robot knows it: neighbourhoods as nodes (area by their number of
+    RVs, coloured as in :func:`supervisor_figure`), links as arrows from exit to entrance.
+
+    The layout is a force-directed one (seeded): the atlas has no coordinates.
+    """
+    fig, _ = _new_figure((6.0, 6.0), dpi)
+    ax = fig.add_subplot()
+    nodes = sorted(graph.nodes)
+    if nodes:
+        layout = nx.spring_layout(graph.to_undirected(), seed=0)
+        xy = np.array([layout[n] for n in nodes]).reshape(-1, 2)
+        for u, v in graph.edges:
+            ax.annotate(
+                "",
+                xy=layout[v],
+                xytext=layout[u],
+                arrowprops={"arrowstyle": "->", "color": "#444444", "linewidth": 0.8},
+            )
+        area = np.array([20.0 + 12.0 * sizes.get(n, 1) for n in nodes])
+        ax.scatter(xy[:, 0], xy[:, 1], s=area, c=group_colours(nodes), zorder=3)
+        for n, (x, y) in zip(nodes, xy, strict=True):
+            ax.annotate(str(n), (x, y), ha="center", va="center", fontsize=7, zorder=4)
+    ax.set_axis_off()
+    ax.set_title(title or f"ATLAS: {len(nodes)} neighbourhoods, {graph.number_of_edges()} links")
     return fig
 
 

@@ -8,7 +8,7 @@ views, never poses, to whatever learns from them.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from psygnal import Signal
 from tqdm import tqdm
@@ -25,6 +25,10 @@ from viewatlas.sim.pose import Pose
 from viewatlas.sim.scene import WorldScene
 from viewatlas.sim.simulator import Simulator
 from viewatlas.sim.world import World
+
+if TYPE_CHECKING:
+    from viewatlas.learning.learner import Learner
+    from viewatlas.sim.evaluation import GroundTruth
 
 
 class Session:
@@ -64,6 +68,8 @@ class Session:
         for observer in self.observers:
             observer.connect(self)
         self.last_view: View | None = None
+        self.learner: Learner | None = None  # set by a learning run, for the observers
+        self.truth: GroundTruth | None = None  # the ground truth of a learning run
 
     def _build_sensor(self) -> Sensor:
         names = self.config.selected("sensor")

@@ -345,11 +345,18 @@ class SlotCheck:
 SLOT_CHECKS: dict[str, list[SlotCheck]] = {slot: [] for slot in SLOTS}
 """The checks of each slot, in the order they run. Filled by :func:`slot_check`."""
 
-SLOT_CHECK_MODULES: dict[str, str] = {"sensor": "viewatlas.testing.sensor_checks"}
+SLOT_CHECK_MODULES: dict[str, str] = {
+    "sensor": "viewatlas.testing.sensor_checks",
+    "view_encoder": "viewatlas.testing.encoder_checks",
+}
 """The module holding each slot's checks; it is imported the first time they are needed."""
+SLOT_CHECK_MODULES["loop_filters"] = "viewatlas.testing.filter_checks"
+SLOT_CHECK_MODULES["inverse_memory"] = "viewatlas.testing.memory_checks"
+SLOT_CHECK_MODULES["heavy_change"] = "viewatlas.testing.heavy_change_checks"
 
 KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
     "sensor": frozenset({"pose", "batch", "deterministic", "replay"}),
+    "loop_filters": frozenset({"needs-compass", "heading-filter", "needs-oracle"}),
 }
 """The capabilities the kit reads, per slot: a declared one close to these is likely a typo."""
 

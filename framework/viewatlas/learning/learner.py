@@ -1,0 +1,500 @@
+"""The learner: the paper's logic of transforming the inner model (section 3 and Fig. 2).
+
+For each command the robot executes, the learner reads the current view (CV) and keeps the
+self-localisation pair ``{CN, CRV}``. Two tests decide every change of VIEWS and ATLAS: the
+test on a heavy change (THC) between the previous view and CV, and the test on reachability
+(TR) of CV from reference views, which the inverse memory answers.
+
+- No heavy change: CN stays. If an RV of CN near CRV reaches CV by one command, it becomes
+  CRV; otherwise the previous view joins VIEWS and CN and becomes CRV (the command just
+  executed reaches CV from it).
+- Heavy change: search CN's exits for an RV with no heavy change to CV that reaches CV; else
+  search for a loop closure among the RVs of the other neighbourhoods, passed through the
+  loop-closure filters in order; else introduce a new neighbourhood with CV as its only RV and
+  link it to CN. A loop closure links CN to the old neighbourhood ON, then tests an RV of CN
+  against the RVs of ON's entrances: no heavy change means that entrance's neighbourhood is CN
+  under another id, and the two are merged (the simple surgery). The deeper surgery applies
+  the same test to the entrances, and the exits, of the merged neighbourhoods.
+
+The learner sees codes, commands and compass readings only: never a pose.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from psygnal import Signal
+
+from viewatlas.contracts import (
+    Code,
+    Command,
+    HeavyChangeTest,
+    InverseMemory,
+    LoopFilter,
+    View,
+    ViewEncoder,
+)
+from viewatlas.learning.atlas import Atlas, Link
+from viewatlas.learning.events import (
+    LearnerStepDone,
+    LinkAdded,
+    Localised,
+    LoopClosed,
+    NeighbourhoodCreated,
+    NeighbourhoodsMerged,
+    ViewAdded,
+)
+
+HC_REFERENCES = ("previous", "previous+crv", "previous+anchor")
+
+
+@dataclass(frozen=True)
+class LearnerOptions:
+    """The learner's options (the ``[learner]`` table of the config).
+
+    Attributes:
+        hc_reference: what CV is tested for a heavy change against: the previous view only
+            (the paper), or also CRV, or also the anchor of CN (the view through which the
+            robot entered it), which keeps neighbourhoods local.
+        tr_hops: TR tries the RVs of CN within this many view-graph hops of CRV (CRV first).
+        loop_candidates: how many of the best non-heavy loop-closure candidates are tried
+            with TR, best score first.
+        deep_surgery: after a merge, also test the entrances and the exits of the merged
+            neighbourhoods against each other, merging those with no heavy change.
+        check_invariants: check every invariant of the atlas after every step (slow; tests).
+    """
+
+    hc_reference: str = "previous+anchor"
+    tr_hops: int = 2
+    loop_candidates: int = 5
+    deep_surgery: bool = True
+    check_invariants: bool = False
+
+    def __post_init__(self) -> None:
+        from viewatlas.errors import ConfigError
+
+        if self.hc_reference not in HC_REFERENCES:
+            raise ConfigError(
+                f"learner.hc_reference must be one of {', '.join(HC_REFERENCES)}, "
+                f"not {self.hc_reference!r}."
+            )
+        if self.tr_hops < 0 or self.loop_candidates < 1:
+            raise ConfigError("learner.tr_hops must be >= 0 and learner.loop_candidates >= 1.")
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutcome:
+    """What one step did: ``outcome`` as in :class:`~viewatlas.learning.events.LearnerStepDone`,
+    and the self-localisation after it."""
+
+    outcome: str
+    heavy_change: bool
+    neighbourhood: int | None
+    view: int | None
+
+
+class Learner:
+    """Builds VIEWS and ATLAS from a flow of views and commands.
+
+    Signals (psygnal, emitted after the state changed, with frozen payloads from
+    :mod:`viewatlas.learning.events`): ``view_added``, ``neighbourhood_created``,
+    ``link_added``, ``neighbourhoods_merged``, ``loop_closed``, ``localised``, ``step_done``.
+
+    Args:
+        encoder: turns views into codes.
+        heavy_change: THC.
+        memory: the trained inverse memory (TR).
+        filters: the loop-closure filters, in the order they apply.
+        options: the learner's options.
+    """
+
+    view_added = Signal(ViewAdded)
+    neighbourhood_created = Signal(NeighbourhoodCreated)
+    link_added = Signal(LinkAdded)
+    neighbourhoods_merged = Signal(NeighbourhoodsMerged)
+    loop_closed = Signal(LoopClosed)
+    localised = Signal(Localised)
+    step_done = Signal(LearnerStepDone)
+
+    def __init__(
+        self,
+        encoder: ViewEncoder,
+        heavy_change: HeavyChangeTest,
+        memory: InverseMemory,
+        filters: Sequence[LoopFilter] = (),
+        options: LearnerOptions | None = None,
+    ) -> None:
+        self.encoder = encoder
+        self.thc = heavy_change
+        self.memory = memory
+        self.filters = list(filters)
+        self.options = options or LearnerOptions()
+        self.atlas = Atlas()
+        self.frozen = False
+        self.step = -1
+        self.cn: int | None = None
+        self.crv: int | None = None
+        self._entry_view: int | None = None  # the RV through which the robot entered CN
+        self._previous: Code | None = None
+        self._previous_view: int | None = None  # the RV id of the previous view, if stored
+        self._cv_view: int | None = None  # the RV id of CV, if this step stored it
+        self._crv_since = 0  # the step at which CRV last changed
+
+    # -- the flow ---------------------------------------------------------------------
+
+    @property
+    def started(self) -> bool:
+        """Whether the learner has its first view."""
+        return self.step >= 0
+
+    def start(self, view: View) -> StepOutcome:
+        """Initialise the model with the first view: one neighbourhood holding it."""
+        if self.started:
+            raise RuntimeError("the learner has already started")
+        code = self.encoder.encode(view)
+        self.step = 0
+        nid, vid = self.atlas.new_neighbourhood(code, 0)
+        self._set_location(nid, vid, entered=True)
+        self._previous, self._previous_view = code, vid
+        self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, 0))
+        self.view_added.emit(ViewAdded(vid, nid, 0))
+        return self._finish("new-neighbourhood", False)
+
+    def process(self, command: Command, view: View) -> StepOutcome:
+        """Process the view ``view`` read after executing ``command``.
+
+        Raises:
+            RuntimeError: :meth:`start` was not called first.
+        """
+        if not self.started or self._previous is None:
+            raise RuntimeError("call start() with the first view before process()")
+        self.step += 1
+        self._cv_view = None
+        code = self.encoder.encode(view)
+        heavy = self._heavy_change(code)
+        if self.frozen:
+            outcome = self._localise_frozen(code, heavy)
+        elif not heavy:
+            outcome = self._no_heavy_change(code)
+        else:
+            outcome = self._after_heavy_change(code)
+        self._previous, self._previous_view = code, self._cv_view
+        return self._finish(outcome, heavy)
+
+    # -- the tests --------------------------------------------------------------------
+
+    def _heavy_change(self, code: Code) -> bool:
+        assert self._previous is not None
+        if self.thc.compare(self._previous, code).heavy:
+            return True
+        reference = self.options.hc_reference
+        if self.cn is None:
+            return False
+        if reference == "previous+crv" and self.crv is not None:
+            return self.thc.compare(self.atlas.code(self.crv), code).heavy
+        if reference == "previous+anchor" and self._entry_view is not None:
+            return self.thc.compare(self.atlas.code(self._entry_view), code).heavy
+        return False
+
+    def _reaching(self, views: Sequence[int], code: Code) -> int | None:
+        """The first RV of ``views`` from which TR reaches ``code``, or ``None``."""
+        for vid in views:
+            if self.memory.reachable(self.atlas.code(vid), code).reachable:
+                return vid
+        return None
+
+    def _local_views(self) -> list[int]:
+        """The RVs of CN within ``tr_hops`` view-graph hops of CRV, CRV first."""
+        assert self.cn is not None and self.crv is not None
+        members = set(self.atlas.neighbourhood(self.cn).views)
+        order = [self.crv]
+        seen = {self.crv}
+        frontier = [self.crv]
+        graph = self.atlas.view_graph
+        for _ in range(self.options.tr_hops):
+            nxt: list[int] = []
+            for v in frontier:
+                for u in (*graph.successors(v), *graph.predecessors(v)):
+                    if u not in seen and u in members:
+                        seen.add(u)
+                        nxt.append(u)
+            order.extend(sorted(nxt))
+            frontier = nxt
+        return order
+
+    # -- the logic of Fig. 2 ------------------------------------------------------------
+
+    def _no_heavy_change(self, code: Code) -> str:
+        assert self.cn is not None and self.crv is not None
+        found = self._reaching(self._local_views(), code)
+        if found is not None:
+            self._move_crv(found)
+            return "stay"
+        if self._previous_view is not None:
+            # The previous view is already an RV: the command just executed reaches CV from it.
+            self._move_crv(self._previous_view)
+            return "stay"
+        assert self._previous is not None
+        vid = self.atlas.add_view(self.cn, self._previous, self.step - 1)
+        self._move_crv(vid)
+        self.view_added.emit(ViewAdded(vid, self.cn, self.step - 1))
+        return "view-added"
+
+    def _after_heavy_change(self, code: Code) -> str:
+        assert self.cn is not None and self.crv is not None
+        # 1. the exits of CN
+        exits = sorted(self.atlas.neighbourhood(self.cn).exits)
+        if exits:
+            decisions = self.thc.compare_many(code, [self.atlas.code(e.view) for e in exits])
+            for link, decision in zip(exits, decisions, strict=True):
+                if decision.heavy:
+                    continue
+                if self.memory.reachable(self.atlas.code(link.view), code).reachable:
+                    self._enter(link.neighbourhood, code)
+                    return "exit"
+        # 2. a loop closure with an old neighbourhood
+        closure = self.search_loop_closure(code, exclude=self.cn)
+        if closure is not None:
+            self._close_loop(closure, code)
+            return "loop-closed"
+        # 3. a new neighbourhood
+        previous_cn, previous_crv = self.cn, self.crv
+        nid, vid = self.atlas.new_neighbourhood(code, self.step)
+        self._cv_view = vid
+        self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, self.step))
+        self.view_added.emit(ViewAdded(vid, nid, self.step))
+        self._link(previous_cn, previous_crv, nid, vid)
+        self.atlas.record_transition(previous_crv, vid)
+        self._set_location(nid, vid, entered=True)
+        return "new-neighbourhood"
+
+    def _enter(self, nid: int, code: Code) -> None:
+        """Make ``nid`` CN; TR inside it decides CRV, or CV joins it and becomes CRV."""
+        previous_crv = self.crv
+        members = self.atlas.neighbourhood(nid).views
+        found = self._reaching(members, code)
+        if found is None:
+            found = self._cv_view = self.atlas.add_view(nid, code, self.step)
+            self.view_added.emit(ViewAdded(found, nid, self.step))
+        if previous_crv is not None:
+            self.atlas.record_transition(previous_crv, found)
+        self._set_location(nid, found, entered=True)
+
+    def search_loop_closure(self, code: Code, exclude: int | None) -> int | None:
+        """An old RV, outside neighbourhood ``exclude``, that closes a loop with CV."""
+        owner = self.atlas.views.owner
+        candidates = self.atlas.views.candidates(owner != (-1 if exclude is None else exclude))
+        for loop_filter in self.filters:
+            if not len(candidates):
+                return None
+            candidates = candidates.take(loop_filter.select(code, self.step, candidates))
+        if not len(candidates):
+            return None
+        decisions = self.thc.compare_many(code, candidates.codes)
+        scores = np.array([d.score if not d.heavy else np.inf for d in decisions])
+        order = np.argsort(scores, kind="stable")[: self.options.loop_candidates]
+        for position in order:
+            if not np.isfinite(scores[position]):
+                break
+            vid = int(candidates.ids[position])
+            if self.memory.reachable(self.atlas.code(vid), code).reachable:
+                return vid
+        return None
+
+    def _close_loop(self, old_view: int, code: Code) -> None:
+        assert self.cn is not None and self.crv is not None
+        on = self.atlas.views.owner_of(old_view)
+        previous_cn, previous_crv = self.cn, self.crv
+        self._link(previous_cn, previous_crv, on, old_view)
+        self.atlas.record_transition(previous_crv, old_view)
+        self.loop_closed.emit(LoopClosed(old_view, on, previous_cn, self.step))
+        # The simple surgery: is CN one of ON's entrances under another id?
+        self._surgery(previous_cn, previous_crv, on)
+        self._set_location(self.atlas.views.owner_of(old_view), old_view, entered=True)
+
+    def _surgery(self, cn: int, crv: int, on: int) -> int:
+        """Merge CN with the neighbourhood of an entrance of ON whose view shows no heavy
+        change against CRV; with deep surgery, continue over entrances and exits."""
+        entrances = [
+            e for e in sorted(self.atlas.neighbourhood(on).entrances) if e.neighbourhood != cn
+        ]
+        if not entrances:
+            return cn
+        decisions = self.thc.compare_many(
+            self.atlas.code(crv), [self.atlas.code(e.view) for e in entrances]
+        )
+        for entrance, decision in zip(entrances, decisions, strict=True):
+            if decision.heavy or entrance.neighbourhood not in self.atlas:
+                continue
+            cn = self._merge(entrance.neighbourhood, cn, crv, entrance.view)
+            if self.options.deep_surgery:
+                cn = self._deep_surgery(cn)
+            break
+        return cn
+
+    def _deep_surgery(self, nid: int) -> int:
+        """Merge neighbourhoods that enter (or are exits of) ``nid`` through views with no
+        heavy change between them: they are one place under two ids."""
+        changed = True
+        while changed and nid in self.atlas:
+            changed = False
+            n = self.atlas.neighbourhood(nid)
+            for group in (sorted(n.entrances), sorted(n.exits)):
+                pair = self._equivalent_pair(group)
+                if pair is not None:
+                    a, b = pair
+                    kept = self._merge(
+                        min(a.neighbourhood, b.neighbourhood),
+                        max(a.neighbourhood, b.neighbourhood),
+                        a.view,
+                        b.view,
+                    )
+                    nid = kept if nid in (a.neighbourhood, b.neighbourhood) else nid
+                    changed = True
+                    break
+        return nid
+
+    def _equivalent_pair(self, links: Sequence[Link]) -> tuple[Link, Link] | None:
+        for i, a in enumerate(links):
+            others = [b for b in links[i + 1 :] if b.neighbourhood != a.neighbourhood]
+            if not others:
+                continue
+            decisions = self.thc.compare_many(
+                self.atlas.code(a.view), [self.atlas.code(b.view) for b in others]
+            )
+            for b, decision in zip(others, decisions, strict=True):
+                if not decision.heavy:
+                    return a, b
+        return None
+
+    def _merge(self, a: int, b: int, evidence_a: int, evidence_b: int) -> int:
+        """Merge the younger of ``a`` and ``b`` into the older; return the one kept."""
+        kept, removed = (a, b) if a < b else (b, a)
+        ev_kept, ev_removed = (evidence_a, evidence_b) if a < b else (evidence_b, evidence_a)
+        self.atlas.merge(kept, removed)
+        if self.cn == removed:
+            self.cn = kept
+        self.neighbourhoods_merged.emit(
+            NeighbourhoodsMerged(kept, removed, ev_kept, ev_removed, self.step)
+        )
+        return kept
+
+    def _link(self, source: int, source_view: int, target: int, target_view: int) -> None:
+        if self.atlas.link(source, source_view, target, target_view):
+            self.link_added.emit(LinkAdded(source, source_view, target, target_view, self.step))
+
+    # -- localisation -----------------------------------------------------------------
+
+    def _localise_frozen(self, code: Code, heavy: bool) -> str:
+        """Track {CN, CRV} without changing the model; ``lost`` when nothing reaches CV."""
+        if self.cn is not None and self.crv is not None:
+            found = self._reaching(self._local_views(), code)
+            if found is not None:
+                self._move_crv(found)
+                return "stay"
+            n = self.atlas.neighbourhood(self.cn)
+            found = self._reaching(n.views, code)
+            if found is not None:
+                self._move_crv(found)
+                return "stay"
+            for link in sorted(n.exits):
+                if self.memory.reachable(self.atlas.code(link.view), code).reachable:
+                    self._set_location(link.neighbourhood, link.view, entered=True)
+                    return "exit"
+        found_view = self.search_loop_closure(code, exclude=None)
+        if found_view is not None:
+            self._set_location(self.atlas.views.owner_of(found_view), found_view, entered=True)
+            return "loop-closed"
+        self.crv = None
+        return "lost"
+
+    def _move_crv(self, vid: int) -> None:
+        if self.crv is not None and vid != self.crv and not self.frozen:
+            self.atlas.record_transition(self.crv, vid)
+        self.crv = vid
+
+    def _set_location(self, nid: int, vid: int, *, entered: bool) -> None:
+        self.cn, self.crv = nid, vid
+        if entered:
+            self._entry_view = vid
+
+    def _finish(self, outcome: str, heavy: bool) -> StepOutcome:
+        if self.options.check_invariants:
+            self.check()
+        lost = outcome == "lost"
+        cn = None if lost else self.cn
+        crv = None if lost else self.crv
+        self.localised.emit(Localised(cn, crv, self.step))
+        self.step_done.emit(LearnerStepDone(self.step, heavy, outcome))
+        return StepOutcome(outcome, heavy, cn, crv)
+
+    # -- state ------------------------------------------------------------------------
+
+    def check(self) -> None:
+        """Check the atlas's invariants and that CN and CRV exist, CRV in CN.
+
+        Raises:
+            AtlasInvariantError: naming the broken invariant.
+        """
+        from viewatlas.learning.atlas import AtlasInvariantError
+
+        self.atlas.check()
+        if self.cn is None or self.cn not in self.atlas:
+            raise AtlasInvariantError(f"CN {self.cn} is not a neighbourhood of ATLAS")
+        if self.crv is not None and self.atlas.views.owner_of(self.crv) != self.cn:
+            raise AtlasInvariantError(f"CRV {self.crv} is not an RV of CN {self.cn}")
+        if self._entry_view is not None and self._entry_view >= len(self.atlas.views):
+            raise AtlasInvariantError("the entry view is not in VIEWS")
+
+    def state(self) -> dict[str, Any]:
+        """The learner's whole state (VIEWS, ATLAS, localisation) as JSON-compatible data."""
+        previous = self._previous
+        return {
+            "atlas": self.atlas.to_dict(),
+            "step": self.step,
+            "cn": self.cn,
+            "crv": self.crv,
+            "entry_view": self._entry_view,
+            "previous_view": self._previous_view,
+            "previous": None
+            if previous is None
+            else {
+                "symbols": previous.symbols,
+                "descriptors": previous.descriptors.tolist(),
+                "columns": int(previous.descriptors.shape[1]),
+                "fov": previous.fov,
+                "max_range": previous.max_range,
+                "compass": previous.compass,
+            },
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state` returned.
+
+        Raises:
+            KeyError, TypeError, ValueError: ``state`` is not such a description.
+        """
+        self.atlas = Atlas.from_dict(state["atlas"])
+        self.step = int(state["step"])
+        self.cn = None if state["cn"] is None else int(state["cn"])
+        self.crv = None if state["crv"] is None else int(state["crv"])
+        self._entry_view = None if state["entry_view"] is None else int(state["entry_view"])
+        pv = state["previous_view"]
+        self._previous_view = None if pv is None else int(pv)
+        p = state["previous"]
+        self._previous = (
+            None
+            if p is None
+            else Code(
+                str(p["symbols"]),
+                np.asarray(p["descriptors"], dtype=np.float32).reshape(
+                    len(p["symbols"]), int(p["columns"])
+                ),
+                float(p["fov"]),
+                float(p["max_range"]),
+                None if p["compass"] is None else float(p["compass"]),
+            )
+        )

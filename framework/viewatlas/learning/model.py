@@ -1,0 +1,104 @@
+"""The model file, ``model.json``: VIEWS, ATLAS, the trained memory, the config, the plugins.
+
+It is written atomically (a reader sees the old file or the new one), and reading checks the
+format version; a corrupt, truncated or foreign file is one clear :class:`ModelError`, and
+nothing is ever written over it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from viewatlas import __version__
+from viewatlas.atomic import write_text
+from viewatlas.errors import UserError
+
+MODEL_FORMAT = "viewatlas-model"
+MODEL_VERSION = 1
+MODEL_FILE = "model.json"
+
+
+class ModelError(UserError):
+    """A model file is missing, corrupt, truncated, or of another format version."""
+
+
+@dataclass(frozen=True)
+class Model:
+    """The content of a model file.
+
+    Attributes:
+        learner: the learner's state (VIEWS, ATLAS, localisation), see ``Learner.state``.
+        memory: the inverse memory's state.
+        config: the resolved configuration the model was learnt with.
+        plugins: the plugins used, per slot.
+        run: the driving state needed to resume (steps done, laps done, statistics).
+        extra: anything else a later part stores (regions of the GT-model, ...).
+    """
+
+    learner: dict[str, Any]
+    memory: dict[str, Any]
+    config: dict[str, Any]
+    plugins: dict[str, Any]
+    run: dict[str, Any]
+    extra: dict[str, Any]
+
+
+def save_model(path: Path | str, model: Model) -> Path:
+    """Write ``model`` to ``path`` atomically; return the path."""
+    data = {
+        "format": MODEL_FORMAT,
+        "version": MODEL_VERSION,
+        "viewatlas": __version__,
+        "config": model.config,
+        "plugins": model.plugins,
+        "run": model.run,
+        "memory": model.memory,
+        "learner": model.learner,
+        "extra": model.extra,
+    }
+    return write_text(path, json.dumps(data, separators=(",", ":")) + "\n")
+
+
+def load_model(path: Path | str) -> Model:
+    """Read the model file at ``path`` (a file, or a run folder holding ``model.json``).
+
+    Raises:
+        ModelError: the file is missing, not JSON, truncated, or of another format version.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / MODEL_FILE
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ModelError(f"model file {path} does not exist.") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(f"model file {path} cannot be read: {exc}.") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(
+            f"model file {path} is corrupt or truncated (not valid JSON at line {exc.lineno})."
+        ) from None
+    if not isinstance(data, Mapping) or data.get("format") != MODEL_FORMAT:
+        raise ModelError(f"{path} is not a viewatlas model file.")
+    if data.get("version") != MODEL_VERSION:
+        raise ModelError(
+            f"model file {path} has format version {data.get('version')!r}; this viewatlas "
+            f"reads version {MODEL_VERSION}."
+        )
+    try:
+        return Model(
+            learner=dict(data["learner"]),
+            memory=dict(data["memory"]),
+            config=dict(data["config"]),
+            plugins=dict(data["plugins"]),
+            run=dict(data["run"]),
+            extra=dict(data.get("extra", {})),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"model file {path} is incomplete: missing {exc}.") from None

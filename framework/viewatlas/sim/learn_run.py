@@ -1,0 +1,362 @@
+"""The main job, ``viewatlas learn``: train the memory, drive, learn the atlas, evaluate.
+
+A :class:`LearnRun` wires the simulator side (the session, the driver, the ground truth) to the
+learning side (the learner and its components) so that only views, commands and compass
+readings cross: the learner gets ``(executed command, view)`` pairs, and the ground truth
+listens to the learner's signals.
+
+Stages: (1) the inverse memory is trained on random cause-and-effect pairs (its own stage, as in
+the paper); (2) the robot is driven and the learner builds VIEWS and ATLAS, with the per-lap
+statistics of Fig. 3; (3) one extra lap is driven with the atlas frozen, to measure
+localisation; (4) the model, the statistics, the images and the report are written.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from viewatlas.atomic import write_json
+from viewatlas.config import Config
+from viewatlas.contracts import (
+    ComponentContext,
+    HeavyChangeTest,
+    InverseMemory,
+    LoopFilter,
+    LoopFilterContext,
+    MemoryContext,
+    ViewEncoder,
+)
+from viewatlas.errors import ConfigError
+from viewatlas.host import PluginHost
+from viewatlas.learning.learner import Learner, LearnerOptions
+from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
+from viewatlas.learning.statistics import LapStatistics
+from viewatlas.runinfo import resolved_config, write_run_info
+from viewatlas.seeding import rng_for
+from viewatlas.sim.drivers import Driver, LoopDriver, RandomDriver, make_driver
+from viewatlas.sim.evaluation import GroundTruth, Thresholds
+from viewatlas.sim.session import Session
+from viewatlas.sim.training import collect_pairs, memory_error
+from viewatlas.sim.world import load_world
+
+LOCALISATION_STEPS = 1000
+"""Steps of the frozen localisation drive for drivers without laps."""
+
+
+@dataclass(frozen=True)
+class Components:
+    """The learning-side components of a run, with the names they were chosen by."""
+
+    encoder: ViewEncoder
+    heavy_change: HeavyChangeTest
+    memory: InverseMemory
+    filters: list[LoopFilter]
+    names: dict[str, list[str]]
+
+
+def build_components(
+    config: Config, host: PluginHost, session: Session, truth: GroundTruth | None
+) -> Components:
+    """Build the encoder, the heavy-change test, the memory and the filters from ``config``.
+
+    Raises:
+        ConfigError: a slot has nothing selected, or an option is unknown.
+        PluginError: a plugin cannot be found or fails to start.
+    """
+    seed = config.seed
+    names: dict[str, list[str]] = {}
+
+    def one(slot: str) -> Any:
+        chosen = config.selected(slot)
+        if not chosen:
+            raise ConfigError(f"no {slot} is selected: set {slot}.use to an implementation.")
+        name = chosen[0]
+        names[slot] = [name]
+        context: Any
+        if slot == "inverse_memory":
+            context = MemoryContext(session.limits, rng_for(seed, slot, name))
+        else:
+            context = ComponentContext(session.limits, rng_for(seed, slot, name))
+        return host.build(slot, name, config.plugin_table(slot, name), context)
+
+    encoder = one("view_encoder")
+    heavy_change = one("heavy_change")
+    memory = one("inverse_memory")
+    filters = []
+    oracle = truth.oracle if truth is not None else None
+    for name in config.selected("loop_filters"):
+        context = LoopFilterContext(
+            session.limits, rng_for(seed, "loop_filters", name), oracle=oracle
+        )
+        filters.append(
+            host.build("loop_filters", name, config.plugin_table("loop_filters", name), context)
+        )
+    names["loop_filters"] = config.selected("loop_filters")
+    return Components(encoder, heavy_change, memory, filters, names)
+
+
+class LearnRun:
+    """One ``viewatlas learn`` run.
+
+    Args:
+        config: the resolved configuration (the world is ``config.data["world"]``).
+        out_dir: where the outputs go.
+        resume: a run folder (or model file) to continue from, or ``None``.
+        progress: show progress bars.
+        command: the command line, recorded in ``run.json``.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        out_dir: Path,
+        *,
+        resume: Path | None = None,
+        progress: bool = True,
+        command: Sequence[str] = (),
+    ) -> None:
+        self.model: Model | None = load_model(resume) if resume is not None else None
+        if self.model is not None:
+            config = _resumed_config(config, self.model)
+        self.config = config
+        self.out_dir = out_dir
+        self.progress = progress
+        self.command = list(command)
+        self.host = PluginHost()
+        self.world = load_world(config.data["world"])
+        self.session = Session(config, self.host, self.world)
+        self.truth = GroundTruth(Thresholds.for_world(self.world.size), self.world.size)
+        self.session.view_sensed.connect(self.truth.on_view_sensed)
+        self.components = build_components(config, self.host, self.session, self.truth)
+        options = LearnerOptions(**config.data["learner"])
+        c = self.components
+        self.learner = Learner(c.encoder, c.heavy_change, c.memory, c.filters, options)
+        self.truth.connect(self.learner)
+        self.statistics = LapStatistics()
+        self.statistics.connect(self.learner)
+        self.session.learner = self.learner
+        self.session.truth = self.truth
+        self.memory_figures: dict[str, Any] = {}
+        self.learning_seconds = 0.0
+        self.learning_steps = 0
+
+    # -- stages -----------------------------------------------------------------------
+
+    def train_memory(self) -> None:
+        """Stage 1: train the inverse memory on random pairs; measure it on held-out ones."""
+        table = self.config.data["training"]
+        encoder, memory = self.components.encoder, self.components.memory
+        seed = self.config.seed
+        pairs = collect_pairs(self.session, encoder, table["pairs"], rng_for(seed, "training"))
+        memory.train(pairs)
+        held = collect_pairs(self.session, encoder, table["held_out"], rng_for(seed, "held-out"))
+        error = memory_error(memory, held, self.session.limits)
+        self.memory_figures = {
+            "memory_rmse_turn_deg": error.rmse_turn_deg,
+            "memory_rmse_move": error.rmse_move,
+            "memory_no_estimate_fraction": error.no_estimate_fraction,
+            "memory_training_pairs": len(pairs),
+            "memory_held_out_pairs": error.count,
+        }
+
+    def _restore(self, driver: Driver) -> None:
+        """Continue from the model: restore the learner, fast-forward the simulated world."""
+        assert self.model is not None
+        self.components.memory.load_state(self.model.memory)
+        try:
+            self.learner.load_state(self.model.learner)
+            self.statistics = LapStatistics.from_dict(self.model.run["statistics"])
+            self.truth.load_state(self.model.run["evaluation"])
+            steps = int(self.model.run["steps"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"the model to resume is incomplete or corrupt: {exc}.") from None
+        self.statistics.connect(self.learner)
+        self.memory_figures = dict(self.model.run["memory"])
+        self.truth.adopt(self.learner)
+        # The world, the driver and the sensor's noise are replayed to where the model stopped:
+        # they never depended on the learner, so this is the state an uninterrupted run has.
+        self.session.sense()
+        for _ in range(steps):
+            command = driver.next_command(self.session.pose)
+            if command is None:
+                break
+            self.session.step(command)
+
+    def learn(self) -> None:
+        """Stages 1 and 2: train (or restore), then drive and learn until the driver stops."""
+        driver = make_driver(self.config, self.world, self.session.simulator, self.session.limits)
+        if self.model is not None:
+            self._restore(driver)
+        else:
+            self.train_memory()
+            self.learner.start(self.session.sense())
+        laps_target = self.config.data["driver"]["laps"] if isinstance(driver, LoopDriver) else 0
+        steps_target = self.config.data["driver"]["steps"]
+        total = steps_target or None
+        laps_done = driver.laps_done
+        started = time.perf_counter()
+        steps = 0
+        with tqdm(
+            total=total,
+            initial=self.learner.step if total else 0,
+            unit="cmd",
+            desc="learning",
+            disable=not self.progress,
+        ) as bar:
+            while (command := driver.next_command(self.session.pose)) is not None:
+                done, view = self.session.step(command)
+                self.learner.process(done.executed, view)
+                steps += 1
+                bar.update(1)
+                if driver.laps_done != laps_done:
+                    laps_done = driver.laps_done
+                    self.statistics.end_lap()
+                    bar.set_postfix(
+                        lap=f"{laps_done}/{laps_target}" if laps_target else laps_done,
+                        views=len(self.learner.atlas.views),
+                        active=len(self.learner.atlas),
+                        refresh=False,
+                    )
+        self.learning_seconds += time.perf_counter() - started
+        self.learning_steps += steps
+        self.statistics.finish()
+
+    def localise(self) -> None:
+        """Stage 3: one more lap (or LOCALISATION_STEPS steps) with the atlas frozen."""
+        if not self.config.data["evaluation"]["localisation_lap"]:
+            return
+        limits, simulator = self.session.limits, self.session.simulator
+        driver: Driver
+        if self.config.data["driver"]["use"] == "loop":
+            route = self.world.route(self.config.data["driver"]["route"])
+            driver = LoopDriver(route, limits, laps=1, simulator=simulator)
+        else:
+            rng = rng_for(self.config.seed, "driver", "localisation")
+            driver = RandomDriver(limits, simulator, rng, steps=LOCALISATION_STEPS)
+        self.statistics.disconnect(self.learner)  # the frozen lap is not a learning lap
+        self.learner.frozen = True
+        self.truth.measuring_localisation = True
+        try:
+            for command in iter(lambda: driver.next_command(simulator.pose), None):
+                done, view = self.session.step(command)
+                self.learner.process(done.executed, view)
+        finally:
+            self.learner.frozen = False
+            self.truth.measuring_localisation = False
+
+    # -- outputs ----------------------------------------------------------------------
+
+    def plugins(self) -> dict[str, Any]:
+        """Every plugin used, per slot, with its distribution and version."""
+        described = self.session.describe_plugins()
+        for slot, names in self.components.names.items():
+            entries = []
+            for name in names:
+                impl = self.host.implementation(slot, name)
+                entries.append(
+                    {
+                        "name": name,
+                        "plugin": impl.provenance.plugin,
+                        "module": impl.module,
+                        "distribution": impl.provenance.distribution,
+                        "version": impl.provenance.version,
+                    }
+                )
+            described[slot] = entries
+        return described
+
+    def save_model(self) -> Path:
+        """Write ``model.json`` atomically (the state before the localisation lap)."""
+        model = Model(
+            learner=self.learner.state(),
+            memory=self.components.memory.state(),
+            config=resolved_config(self.config, self.host).data,
+            plugins=self.plugins(),
+            run={
+                "steps": self.learner.step,
+                "statistics": self.statistics.to_dict(),
+                "evaluation": self.truth.state(),
+                "memory": self.memory_figures,
+            },
+            extra={},
+        )
+        return save_model(self.out_dir / MODEL_FILE, model)
+
+    def report(self) -> dict[str, Any]:
+        """The ground-truth report (``report.json``)."""
+        atlas = self.learner.atlas
+        rows = self.statistics.rows
+        calls = sum(getattr(f, "calls", 0) for f in self.components.filters)
+        report: dict[str, Any] = {
+            "world": self.world.name,
+            "seed": self.config.seed,
+            "driver": self.config.data["driver"]["use"],
+            "steps": self.learner.step if self.learner.started else 0,
+            "laps": sum(1 for r in rows if not r.partial),
+            "views": len(atlas.views),
+            "neighbourhoods_introduced": rows[-1].introduced if rows else len(atlas),
+            "neighbourhoods_merged": rows[-1].merged if rows else 0,
+            "neighbourhoods_active": len(atlas),
+            "stabilized_at_lap": self.statistics.stabilized_at_lap(),
+            "supervisor_calls": calls,
+            "steps_per_second": (
+                self.learning_steps / self.learning_seconds if self.learning_seconds else None
+            ),
+            "bytes_per_view": atlas.views.nbytes() / max(1, len(atlas.views)),
+        }
+        report.update(self.truth.report(self.learner))
+        report.update(self.memory_figures)
+        report["plugins"] = {slot: ",".join(n) for slot, n in self.components.names.items()}
+        report["plugins"]["sensor"] = self.config.selected("sensor")[0]
+        return report
+
+    def run(self) -> list[Path]:
+        """All stages; returns the files written."""
+        self.learn()
+        written = [self.save_model()]
+        self.statistics_files(written)
+        self.localise()
+        written.append(write_json(self.out_dir / "report.json", self.report()))
+        written += write_run_info(
+            self.out_dir,
+            self.config,
+            self.host,
+            command=self.command,
+            plugins=self.plugins(),
+            world={
+                "name": self.world.name,
+                "source": str(self.world.source) if self.world.source else None,
+            },
+        )
+        written += self.session.close(self.out_dir)
+        return written
+
+    def statistics_files(self, written: list[Path]) -> None:
+        """Write ``stats.csv`` and ``stats.png``."""
+        written.append(self.statistics.write_csv(self.out_dir / "stats.csv"))
+        written.append(self.statistics.write_png(self.out_dir / "stats.png"))
+
+
+def _resumed_config(config: Config, model: Model) -> Config:
+    """The model's own configuration, with the driver's laps and steps taken from ``config``.
+
+    Resuming must learn with the plugins and options the model was learnt with; only how far
+    to drive may change.
+    """
+    from viewatlas.config import Config as ConfigType
+
+    data = dict(model.config)
+    try:
+        driver = dict(data["driver"])
+    except (KeyError, TypeError):
+        raise ModelError("the model to resume records no configuration.") from None
+    driver["laps"] = config.data["driver"]["laps"]
+    driver["steps"] = config.data["driver"]["steps"]
+    data["driver"] = driver
+    return ConfigType(data, {"driver.laps": "--laps", "driver.steps": "--steps"})
