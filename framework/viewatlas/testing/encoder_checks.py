@@ -1,0 +1,571 @@
+"""Conformance checks of the ``view_encoder`` slot (:class:`viewatlas.contracts.ViewEncoder`).
+
+An encoder turns a view into a :class:`~viewatlas.contracts.Code`: symbols in scan order with
+one float32 descriptor row each (bearing in column :data:`~viewatlas.contracts.BEARING`, range in
+column :data:`~viewatlas.contracts.RANGE`). It must give equal codes for the same view, keep its
+symbols under tiny noise, handle no-return beams and the field-of-view edges, and leave the view
+as it was.
+
+Checks of one built encoder take ``(encoder, views=None)``; checks that build encoders
+themselves take ``(impl_or_factory, options=None, *, world=None)``. The views default to
+:func:`encoder_views`: range images cast in the paper world from the kit's fixed poses, and
+synthetic views with no-return beams. Build an encoder for your own checks with
+:func:`make_encoder`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from viewatlas.config import build_options
+from viewatlas.contracts import BEARING, RANGE, Code, CommandLimits, ComponentContext, View
+from viewatlas.errors import PluginError, UserError
+from viewatlas.host import check_contract
+from viewatlas.registry import Implementation
+from viewatlas.seeding import rng_for
+from viewatlas.sim.world import World
+from viewatlas.testing.checks import KNOWN_CAPABILITIES, ConformanceError, slot_check
+from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
+
+EncoderSource = Implementation | Callable[..., Any]
+"""A registered encoder implementation, or a bare factory ``factory(options, context)``."""
+
+BEAMS = 181
+"""The beams of the kit's views, over :data:`FOV_DEG` degrees."""
+FOV_DEG = 180.0
+"""The field of view of the kit's views (degrees)."""
+TINY_NOISE = 1e-6
+"""The relative range noise an encoder's symbols must not notice."""
+TINY_TOLERANCE = 1e-3
+"""How far (relative, and radians for bearings) descriptors may move under :data:`TINY_NOISE`."""
+
+KNOWN_CAPABILITIES.setdefault("view_encoder", frozenset({"deterministic"}))
+
+
+# -- views -----------------------------------------------------------------------------------
+
+
+def _bearings(beams: int = BEAMS, fov_deg: float = FOV_DEG) -> NDArray[np.float64]:
+    half = 0.5 * math.radians(fov_deg)
+    bearings = np.linspace(-half, half, beams)
+    bearings.flags.writeable = False
+    return bearings
+
+
+def encoder_views(world: World | None = None) -> list[View]:
+    """The kit's views: what an encoder must handle.
+
+    The first ones are noise-free range images of :data:`BEAMS` beams over :data:`FOV_DEG`
+    degrees cast in ``world`` (the paper world when ``None``) from
+    :func:`~viewatlas.testing.sensor_poses`, with a compass reading. Then: a view whose max
+    range is so short that half its beams are no-returns (``inf``), the same with no-returns
+    reported as ``max_range``, a view with ``inf`` beams at both FOV edges, one where every
+    beam is a no-return, a view of three beams, and a full-circle view.
+    """
+    world = paper_world() if world is None else world
+    poses = sensor_poses(world)
+    bearings = _bearings()
+    angles = poses[:, 2:3] + bearings[None, :]
+    directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1).reshape(-1, 2)
+    origins = np.repeat(poses[:, :2], bearings.size, axis=0)
+    true = world_scene(world).cast(origins, directions).reshape(angles.shape)
+    max_range = float(world.size * math.sqrt(2.0))
+    views = []
+    for i, row in enumerate(true):
+        ranges = np.where(row < max_range, row, np.inf)
+        views.append(View(ranges, bearings, max_range, "inf", compass=0.1 * i))
+    first = true[0]
+    short = float(np.median(first[np.isfinite(first)]))
+    views.append(View(np.where(first < short, first, np.inf), bearings, short))
+    views.append(View(np.minimum(first, short), bearings, short, "max_range"))
+    edges = np.where(first < max_range, first, np.inf)
+    edges[:4] = np.inf
+    edges[-4:] = np.inf
+    views.append(View(edges, bearings, max_range))
+    views.append(View(np.full(bearings.size, np.inf), bearings, max_range))
+    views.append(View(np.array([3.0, 7.0, 3.5]), _bearings(3, 60.0), 10.0))
+    full = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    full.flags.writeable = False
+    ring = 5.0 / np.maximum(np.abs(np.cos(full)), np.abs(np.sin(full)))  # a square room
+    views.append(View(ring, full, 20.0))
+    return views
+
+
+def _views(views: Sequence[View] | None) -> list[View]:
+    return encoder_views() if views is None else list(views)
+
+
+def _describe(view: View, index: int) -> str:
+    returns = int(np.count_nonzero(np.isfinite(view.ranges) & (view.ranges < view.max_range)))
+    return f"view {index} ({view.beams} beams, {returns} returns, no_return {view.no_return!r})"
+
+
+# -- building encoders -----------------------------------------------------------------------
+
+
+def make_context(*, seed: int = 0) -> ComponentContext:
+    """The :class:`ComponentContext` the kit builds encoders with (the paper's limits)."""
+    limits = CommandLimits.for_world(100.0, 4.0, 0.03)
+    return ComponentContext(limits=limits, rng=rng_for(seed, "view_encoder"))
+
+
+def _source(impl_or_factory: EncoderSource) -> tuple[Callable[..., Any], type | None, str]:
+    if isinstance(impl_or_factory, Implementation):
+        impl = impl_or_factory
+        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
+    factory = impl_or_factory
+    options = getattr(factory, "Options", None)
+    name = getattr(factory, "__qualname__", repr(factory))
+    return factory, options if isinstance(options, type) else None, f"view_encoder {name!r}"
+
+
+def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed: int = 0) -> Any:
+    """Build an encoder the way a run would, for checking it.
+
+    Args:
+        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives the
+            default options).
+        options: an options instance, a mapping of option values (checked like a config
+            table), or ``None`` for the defaults.
+        seed: the seed of the encoder's generator.
+
+    Raises:
+        ConformanceError: the factory raised, or built something without ``encode``.
+    """
+    factory, options_type, where = _source(impl_or_factory)
+    if options is None:
+        opts = options_type() if options_type is not None else None
+    elif isinstance(options, Mapping):
+        try:
+            opts = build_options(options_type, options, where)
+        except UserError as exc:
+            raise ConformanceError(f"{where}: {exc}") from None
+    else:
+        opts = options
+    try:
+        encoder = factory(opts, make_context(seed=seed))
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
+            f"{exc}; it must build from its default options and a ComponentContext."
+        ) from None
+    try:
+        check_contract("view_encoder", where, encoder)
+    except PluginError as exc:
+        raise ConformanceError(f"{exc} A view encoder needs encode(view).") from None
+    return encoder
+
+
+def _encode(encoder: Any, view: View, index: int) -> Code:
+    try:
+        code = encoder.encode(view)
+    except Exception as exc:
+        raise ConformanceError(
+            f"encode() of {_describe(view, index)} raised {type(exc).__name__}: {exc}; an "
+            f"encoder must take any view, including no-return beams (inf or max_range) and "
+            f"views where nothing returns."
+        ) from None
+    if not isinstance(code, Code):
+        raise ConformanceError(
+            f"encode() returned a {type(code).__name__}; return a viewatlas.contracts.Code."
+        )
+    return code
+
+
+def _copy(view: View) -> View:
+    """A private copy of ``view``, so a mutating encoder cannot spoil the kit's views."""
+    return View(
+        np.array(view.ranges, copy=True),
+        np.array(view.bearings, copy=True),
+        view.max_range,
+        view.no_return,
+        view.compass,
+    )
+
+
+def _first_difference(a: Code, b: Code) -> str:
+    if a.symbols != b.symbols:
+        return f"symbols {a.symbols!r} vs {b.symbols!r}"
+    if a.descriptors.shape != b.descriptors.shape:
+        return f"descriptor shapes {a.descriptors.shape} vs {b.descriptors.shape}"
+    diff = np.argwhere(~(a.descriptors == b.descriptors))
+    if diff.size:
+        i, j = (int(v) for v in diff[0])
+        return (
+            f"descriptor row {i} column {j}: {float(a.descriptors[i, j])!r} vs "
+            f"{float(b.descriptors[i, j])!r}"
+        )
+    return f"fov, max_range or compass ({a.fov!r}, {a.max_range!r}, {a.compass!r}) vs " + (
+        f"({b.fov!r}, {b.max_range!r}, {b.compass!r})"
+    )
+
+
+# -- checks of one built encoder ---------------------------------------------------------------
+
+
+def check_encoder_code_shape_and_dtype(encoder: Any, views: Sequence[View] | None = None) -> None:
+    """Check the code's form: one float32 descriptor row of at least 2 columns per symbol.
+
+    ``symbols`` must be a ``str``; ``descriptors`` a read-only float32 ndarray of shape
+    ``(len(symbols), k)`` with ``k >= 2`` and the same ``k`` for every code, all finite; the
+    code's ``max_range`` and ``compass`` those of the view, its ``fov`` the span of the view's
+    bearings (within 1e-6 rad) or, for a full circle, 2 pi.
+
+    Raises:
+        ConformanceError: the code has the wrong types, shape, dtype or values.
+    """
+    columns: int | None = None
+    for i, view in enumerate(_views(views)):
+        code = _encode(encoder, _copy(view), i)
+        at = f"the code of {_describe(view, i)}"
+        if not isinstance(code.symbols, str):
+            raise ConformanceError(
+                f"{at}: symbols is a {type(code.symbols).__name__}; make it a str, one "
+                f"character per singular point."
+            )
+        d = code.descriptors
+        if not isinstance(d, np.ndarray):
+            raise ConformanceError(
+                f"{at}: descriptors is a {type(d).__name__}; make it a float32 numpy array."
+            )
+        if d.dtype != np.float32:
+            raise ConformanceError(
+                f"{at}: descriptors have dtype {d.dtype}; return float32 (codes are stored per "
+                f"reference view, and float32 halves their size)."
+            )
+        if d.ndim != 2 or d.shape[0] != len(code.symbols) or d.shape[1] < 2:
+            raise ConformanceError(
+                f"{at}: descriptors have shape {d.shape} for {len(code.symbols)} symbols; "
+                f"give one row per symbol, with at least the bearing (column {BEARING}) and "
+                f"the range (column {RANGE})."
+            )
+        if columns is None:
+            columns = d.shape[1]
+        elif d.shape[1] != columns and d.shape[0] > 0:
+            raise ConformanceError(
+                f"{at}: descriptors have {d.shape[1]} columns, other codes {columns}; give "
+                f"every code the same columns."
+            )
+        if d.flags.writeable:
+            raise ConformanceError(
+                f"{at}: descriptors are writeable; a code is shared, make them read-only."
+            )
+        if not np.all(np.isfinite(d)):
+            row = int(np.argwhere(~np.isfinite(d))[0][0])
+            raise ConformanceError(
+                f"{at}: descriptor row {row} holds {d[row].tolist()}; descriptors must be "
+                f"finite (give a no-return's range as max_range, never inf or NaN)."
+            )
+        if code.max_range != view.max_range or code.compass != view.compass:
+            raise ConformanceError(
+                f"{at} has max_range {code.max_range!r} and compass {code.compass!r}, but the "
+                f"view has {view.max_range!r} and {view.compass!r}; copy them from the view."
+            )
+        span = float(view.bearings[-1] - view.bearings[0])
+        full = view.beams * (span / max(view.beams - 1, 1))
+        if not (abs(code.fov - span) <= 1e-6 or abs(code.fov - full) <= 1e-6):
+            raise ConformanceError(
+                f"{at} has fov {code.fov!r}, but the view's bearings span {span!r} rad; give "
+                f"the field of view of the view the code was made from."
+            )
+
+
+def check_encoder_scan_order(encoder: Any, views: Sequence[View] | None = None) -> None:
+    """Check that symbols come in scan order, inside the field of view, at positive ranges.
+
+    Bearings (column :data:`~viewatlas.contracts.BEARING`) must not decrease along the code and
+    must lie within the view's first and last bearing (float32 rounding allowed); ranges
+    (column :data:`~viewatlas.contracts.RANGE`) must be positive and at most the max range.
+
+    Raises:
+        ConformanceError: a symbol is out of order, outside the field of view, or at a range
+            that is not positive.
+    """
+    for i, view in enumerate(_views(views)):
+        code = _encode(encoder, _copy(view), i)
+        d = np.asarray(code.descriptors)
+        if d.ndim != 2 or d.shape[1] < 2 or d.shape[0] == 0:
+            continue
+        at = f"the code {code.symbols!r} of {_describe(view, i)}"
+        b = d[:, BEARING].astype(np.float64)
+        back = np.flatnonzero(np.diff(b) < 0)
+        if back.size:
+            j = int(back[0])
+            raise ConformanceError(
+                f"{at} is not in scan order: symbol {j} is at bearing {b[j]:.6g} rad and symbol "
+                f"{j + 1} at {b[j + 1]:.6g} rad; emit symbols by increasing bearing."
+            )
+        lo = float(view.bearings[0]) - 1e-5
+        hi = float(view.bearings[-1]) + 1e-5
+        out = np.flatnonzero((b < lo) | (b > hi))
+        if out.size:
+            j = int(out[0])
+            raise ConformanceError(
+                f"{at}: symbol {j} is at bearing {b[j]:.6g} rad, outside the view's bearings "
+                f"[{lo:.6g}, {hi:.6g}]; give bearings in the robot frame, as the view does."
+            )
+        r = d[:, RANGE].astype(np.float64)
+        bad = np.flatnonzero(~((r > 0) & (r <= view.max_range * (1 + 1e-6))))
+        if bad.size:
+            j = int(bad[0])
+            raise ConformanceError(
+                f"{at}: symbol {j} is at range {r[j]!r}; a range is positive and at most "
+                f"max_range ({view.max_range!r})."
+            )
+
+
+def check_encoder_repeatable(encoder: Any, views: Sequence[View] | None = None) -> None:
+    """Check that encoding the same view twice gives equal codes (:meth:`Code.equals`).
+
+    Each view is encoded, then all views again, then the first again: an encoder keeping
+    state between views (a cache that goes stale) fails.
+
+    Raises:
+        ConformanceError: a second encoding differs from the first.
+    """
+    views = _views(views)
+    first = [_encode(encoder, _copy(v), i) for i, v in enumerate(views)]
+    again = [_encode(encoder, _copy(v), i) for i, v in enumerate(views)]
+    again[0] = _encode(encoder, _copy(views[0]), 0)
+    for i, (a, b) in enumerate(zip(first, again, strict=True)):
+        if not a.equals(b):
+            raise ConformanceError(
+                f"encoding {_describe(views[i], i)} twice gives different codes "
+                f"({_first_difference(a, b)}); encode() must depend on the view only (draw "
+                f"no random numbers, keep no state that changes the result)."
+            )
+
+
+def check_encoder_stable_under_tiny_noise(
+    encoder: Any, views: Sequence[View] | None = None
+) -> None:
+    """Check that relative range noise of :data:`TINY_NOISE` changes no symbol.
+
+    The returned beams of each view are multiplied by ``1 + 1e-6 * N(0, 1)`` (a fixed seed);
+    the symbols must be the same and the descriptors move by at most :data:`TINY_TOLERANCE`
+    (relative; radians for bearings).
+
+    Raises:
+        ConformanceError: a symbol appears, vanishes or changes, or a descriptor jumps.
+    """
+    rng = np.random.default_rng(12345)
+    for i, view in enumerate(_views(views)):
+        ranges = np.array(view.ranges, copy=True)
+        hit = np.isfinite(ranges) & (ranges < view.max_range)
+        ranges[hit] *= 1.0 + TINY_NOISE * rng.standard_normal(int(hit.sum()))
+        ranges[hit] = np.minimum(ranges[hit], np.nextafter(view.max_range, 0.0))
+        noisy = View(ranges, view.bearings, view.max_range, view.no_return, view.compass)
+        a = _encode(encoder, _copy(view), i)
+        b = _encode(encoder, noisy, i)
+        at = f"{_describe(view, i)} with relative range noise of {TINY_NOISE:g}"
+        if a.symbols != b.symbols:
+            raise ConformanceError(
+                f"{at} encodes as {b.symbols!r} instead of {a.symbols!r}; make the thresholds "
+                f"tolerant (relative to the range), so that noise far below the sensor's cannot "
+                f"create or remove singular points."
+            )
+        da = np.asarray(a.descriptors, dtype=np.float64)
+        db = np.asarray(b.descriptors, dtype=np.float64)
+        if da.shape != db.shape:
+            raise ConformanceError(
+                f"{at} gives descriptors of shape {db.shape} instead of {da.shape}."
+            )
+        scale = np.maximum(np.abs(da), 1.0)
+        with np.errstate(invalid="ignore"):
+            jump = np.abs(da - db) > TINY_TOLERANCE * scale
+        if jump.any():
+            row, col = (int(v) for v in np.argwhere(jump)[0])
+            raise ConformanceError(
+                f"{at}: descriptor row {row} column {col} moves from {da[row, col]:.6g} to "
+                f"{db[row, col]:.6g}; descriptors must depend smoothly on the ranges."
+            )
+
+
+def check_encoder_handles_no_returns(encoder: Any, views: Sequence[View] | None = None) -> None:
+    """Check no-return beams: a view where nothing returns, and no-returns at the FOV edges.
+
+    A view where every beam is a no-return (``inf``, or ``max_range`` with
+    ``no_return = "max_range"``) has no singular point: the code is empty, with a descriptor
+    array of shape ``(0, k)``. A view whose edge beams are ``inf`` encodes, and a view that
+    reports no-returns as ``max_range`` gives the same symbols as the same view reporting them
+    as ``inf``.
+
+    Raises:
+        ConformanceError: the encoder raises, or finds singular points where nothing returns,
+            or treats the two no-return conventions differently.
+    """
+    views = _views(views)
+    base = views[0]
+    bearings = base.bearings
+    empty_inf = View(np.full(bearings.size, np.inf), bearings, base.max_range)
+    empty_max = View(np.full(bearings.size, base.max_range), bearings, base.max_range, "max_range")
+    for label, view in (("inf", empty_inf), ("max_range", empty_max)):
+        code = _encode(encoder, view, 0)
+        if code.symbols or np.asarray(code.descriptors).shape[0]:
+            raise ConformanceError(
+                f"a view where every beam is a no-return ({label}) encodes as "
+                f"{code.symbols!r}; where nothing returns there is no singular point, give "
+                f"an empty code."
+            )
+    ranges = np.array(base.ranges, copy=True)
+    cut = float(np.median(ranges[np.isfinite(ranges)]))
+    as_inf = View(np.where(ranges < cut, ranges, np.inf), bearings, cut)
+    as_max = View(np.minimum(ranges, cut), bearings, cut, "max_range")
+    a = _encode(encoder, as_inf, 0)
+    b = _encode(encoder, as_max, 0)
+    if a.symbols != b.symbols:
+        raise ConformanceError(
+            f"the same view encodes as {a.symbols!r} with no-returns as inf and as "
+            f"{b.symbols!r} with no-returns as max_range; treat a beam at or beyond max_range "
+            f"as a no-return (View.returns), whatever View.no_return says."
+        )
+    edges = np.array(base.ranges, copy=True)
+    edges[:3] = np.inf
+    edges[-3:] = np.inf
+    _encode(encoder, View(edges, bearings, base.max_range), 0)
+
+
+def check_encoder_does_not_mutate_view(encoder: Any, views: Sequence[View] | None = None) -> None:
+    """Check that encoding leaves the view's ranges, bearings and flags as they were.
+
+    Raises:
+        ConformanceError: a view's arrays changed, or were made writeable.
+    """
+    encoded = []
+    for i, view in enumerate(_views(views)):
+        mine = _copy(view)
+        ranges = np.array(mine.ranges, copy=True)
+        bearings = np.array(mine.bearings, copy=True)
+        _encode(encoder, mine, i)
+        encoded.append(mine)
+        if not (
+            np.array_equal(mine.ranges, ranges, equal_nan=True)
+            and np.array_equal(mine.bearings, bearings)
+        ):
+            raise ConformanceError(
+                f"encode() changed the ranges or bearings of {_describe(view, i)}; a view is "
+                f"shared by the learner and the observers, work on a copy."
+            )
+    for i, mine in enumerate(encoded):
+        if mine.ranges.flags.writeable or mine.bearings.flags.writeable:
+            raise ConformanceError(
+                f"encode() made the arrays of {_describe(mine, i)} writeable; leave views "
+                f"read-only."
+            )
+
+
+# -- checks that build encoders --------------------------------------------------------------
+
+
+def check_encoder_builds(
+    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that the encoder builds from its default options and encodes a view.
+
+    Raises:
+        ConformanceError: the factory raised, or built something without ``encode``.
+    """
+    encoder = make_encoder(impl_or_factory, options)
+    _encode(encoder, encoder_views(world)[0], 0)
+
+
+def check_encoder_deterministic(
+    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that two encoders built with the same seed give equal codes for every view.
+
+    Raises:
+        ConformanceError: a code differs; the encoder draws random numbers from somewhere
+            other than ``context.rng``.
+    """
+    views = encoder_views(world)
+    a = make_encoder(impl_or_factory, options, seed=7)
+    b = make_encoder(impl_or_factory, options, seed=7)
+    for i, view in enumerate(views):
+        ca = _encode(a, _copy(view), i)
+        cb = _encode(b, _copy(view), i)
+        if not ca.equals(cb):
+            raise ConformanceError(
+                f"two encoders built with the same seed give different codes for "
+                f"{_describe(view, i)} ({_first_difference(ca, cb)}); draw every random number "
+                f"from context.rng (never random.random or an unseeded np.random.default_rng())."
+            )
+
+
+def check_encoder_seed_independent(
+    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
+) -> None:
+    """Check that an encoder declaring ``"deterministic"`` gives codes that ignore the seed.
+
+    Raises:
+        ConformanceError: encoders built with seeds 1 and 2 give different codes.
+    """
+    views = encoder_views(world)
+    a = make_encoder(impl_or_factory, options, seed=1)
+    b = make_encoder(impl_or_factory, options, seed=2)
+    for i, view in enumerate(views):
+        ca = _encode(a, _copy(view), i)
+        cb = _encode(b, _copy(view), i)
+        if not ca.equals(cb):
+            raise ConformanceError(
+                f"encoders built with seeds 1 and 2 give different codes for "
+                f"{_describe(view, i)} ({_first_difference(ca, cb)}) but the encoder declares "
+                f"'deterministic'; use no randomness, or do not declare 'deterministic'."
+            )
+
+
+# -- the catalogue ---------------------------------------------------------------------------
+
+_OneEncoderCheck = Callable[[Any, Sequence[View] | None], None]
+
+
+def _register_built(check: _OneEncoderCheck) -> None:
+    def run(impl: Implementation, world: World | None) -> None:
+        check(make_encoder(impl), encoder_views(world))
+
+    slot_check("view_encoder", check.__name__)(run)
+
+
+def _register_building(
+    check: Callable[..., None], *, requires: tuple[str, ...] = (), gate: bool = False
+) -> None:
+    def run(impl: Implementation, world: World | None) -> None:
+        check(impl, world=world)
+
+    slot_check("view_encoder", check.__name__, requires=requires, gate=gate)(run)
+
+
+_register_building(check_encoder_builds, gate=True)
+_register_built(check_encoder_code_shape_and_dtype)
+_register_built(check_encoder_scan_order)
+_register_built(check_encoder_repeatable)
+_register_built(check_encoder_stable_under_tiny_noise)
+_register_built(check_encoder_handles_no_returns)
+_register_built(check_encoder_does_not_mutate_view)
+_register_building(check_encoder_deterministic)
+_register_building(check_encoder_seed_independent, requires=("deterministic",))
+
+
+__all__ = [
+    "BEAMS",
+    "FOV_DEG",
+    "TINY_NOISE",
+    "TINY_TOLERANCE",
+    "check_encoder_builds",
+    "check_encoder_code_shape_and_dtype",
+    "check_encoder_deterministic",
+    "check_encoder_does_not_mutate_view",
+    "check_encoder_handles_no_returns",
+    "check_encoder_repeatable",
+    "check_encoder_scan_order",
+    "check_encoder_seed_independent",
+    "check_encoder_stable_under_tiny_noise",
+    "encoder_views",
+    "make_encoder",
+]
