@@ -1,0 +1,636 @@
+"""Conformance checks of the ``inverse_memory`` slot (:class:`viewatlas.contracts.InverseMemory`).
+
+An inverse memory must train deterministically (two memories trained on the same pairs
+estimate the same), estimate the zero command between a code and itself, estimate commands
+close to the executed ones on held-out pairs, round-trip what it learned through
+``state()``, ``json.dumps`` and ``load_state()``, and change none of the codes or pairs it is
+given.
+
+The kit needs no simulator for these: it builds its cause-and-effect pairs from exact geometry
+(:func:`exact_pairs`). A field of point landmarks, each with a symbol of the alphabet, is seen
+from a pose as a code whose descriptors are the landmarks' bearings and ranges (columns
+``BEARING`` and ``RANGE``), in scan order, inside the field of view. The robot executes
+"turn, then move ahead" exactly, as DESIGN.md section 6 states it: a landmark at range ``r``
+and bearing ``b`` is then seen at ``r' = sqrt(r^2 + d^2 - 2 r d cos b1)`` and
+``b' = b1 + atan2(d sin b1, r - d cos b1)`` with ``b1 = b - turn``.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from viewatlas.config import build_options
+from viewatlas.contracts import (
+    ALPHABET,
+    ZERO_COMMAND,
+    Code,
+    Command,
+    CommandLimits,
+    CommandPair,
+    InverseMemory,
+    MemoryContext,
+    Reachability,
+)
+from viewatlas.errors import PluginError, UserError
+from viewatlas.host import check_contract
+from viewatlas.registry import Implementation
+from viewatlas.seeding import rng_for
+from viewatlas.testing.checks import ConformanceError, slot_check
+
+MemorySource = Implementation | Callable[..., Any]
+"""A registered inverse-memory implementation, or a bare factory ``factory(options, context)``."""
+
+WORKSPACE = 100.0
+"""The side of the kit's square landmark field (world units), as the paper's workspace."""
+
+KIT_LIMITS = CommandLimits.for_world(WORKSPACE, 4.0, 0.03)
+"""The kit's command limits: the paper's (turn below 4 degrees, move below 3 units)."""
+
+LANDMARKS = 32
+"""The landmarks of the kit's field: about 15 are in view from a pose."""
+
+TRAINING_PAIRS = 400
+"""How many exact pairs the kit trains a memory on."""
+
+HELD_OUT_PAIRS = 80
+"""How many held-out exact pairs the kit measures a memory on."""
+
+MIN_ACCEPTED = 0.5
+"""The least share of held-out one-command pairs the test on reachability must accept."""
+
+MAX_ACCEPTED_OFF_HEADING = 0.2
+"""The largest share of pairs turned :data:`OFF_HEADING_DEG` beyond one command it may accept."""
+
+OFF_HEADING_DEG = 20.0
+"""The heading offset of the pairs no single command explains."""
+
+MAX_RMSE_TURN_DEG = 1.0
+"""The largest RMS turn error (degrees) on held-out exact pairs the kit accepts."""
+
+MAX_RMSE_MOVE = 0.25
+"""The largest RMS move error (fraction of the largest move) on held-out exact pairs."""
+
+MAX_NO_ESTIMATE = 0.2
+"""The largest share of held-out exact pairs a memory may leave without an estimate."""
+
+ZERO_TOLERANCE = 1e-9
+"""How far from the zero command the estimate between a code and itself may be."""
+
+
+# -- exact geometry ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LandmarkField:
+    """Point landmarks in the plane, each with a symbol: the kit's world of exact geometry.
+
+    Attributes:
+        points: ``(n, 2)`` landmark positions.
+        symbols: one symbol per landmark.
+        fov: the field of view of the codes seen in it (radians, centred on the heading).
+        max_range: the farthest a landmark is seen.
+    """
+
+    points: NDArray[np.float64]
+    symbols: str
+    fov: float = math.pi
+    max_range: float = WORKSPACE * math.sqrt(2.0)
+
+    @classmethod
+    def random(
+        cls, rng: np.random.Generator, count: int | None = None, size: float = WORKSPACE
+    ) -> LandmarkField:
+        """``count`` landmarks (:data:`LANDMARKS` when ``None``) uniform in the square
+        ``[0, size]^2`` with random symbols."""
+        count = LANDMARKS if count is None else count
+        points = rng.uniform(0.0, size, (count, 2))
+        symbols = "".join(ALPHABET[int(i)] for i in rng.integers(0, len(ALPHABET), count))
+        return cls(points, symbols)
+
+    def code(self, x: float, y: float, heading: float, columns: int = 2) -> Code:
+        """The code seen from pose ``(x, y, heading)``: the landmarks inside the field of view
+        and range, in scan order (increasing bearing), with bearing and range descriptors.
+
+        Args:
+            x: the position's x.
+            y: the position's y.
+            heading: the heading (radians, counter-clockwise from +x).
+            columns: the descriptor columns (at least 2); columns past ``RANGE`` hold zeros.
+        """
+        d = self.points - np.array([x, y])
+        ranges = np.hypot(d[:, 0], d[:, 1])
+        bearings = _wrap(np.arctan2(d[:, 1], d[:, 0]) - heading)
+        seen = (np.abs(bearings) <= 0.5 * self.fov) & (ranges <= self.max_range) & (ranges > 0)
+        order = np.flatnonzero(seen)[np.argsort(bearings[seen], kind="stable")]
+        descriptors = np.zeros((order.size, max(2, columns)), dtype=np.float32)
+        descriptors[:, 0] = bearings[order]
+        descriptors[:, 1] = ranges[order]
+        symbols = "".join(self.symbols[int(i)] for i in order)
+        return Code(symbols, descriptors, self.fov, self.max_range)
+
+
+def execute(x: float, y: float, heading: float, command: Command) -> tuple[float, float, float]:
+    """The pose after ``command`` from ``(x, y, heading)``: turn in place, then move ahead."""
+    h = heading + command.turn
+    return x + command.move * math.cos(h), y + command.move * math.sin(h), h
+
+
+def exact_pairs(
+    count: int,
+    rng: np.random.Generator,
+    *,
+    field: LandmarkField | None = None,
+    limits: CommandLimits = KIT_LIMITS,
+    columns: int = 2,
+    heading_offset_deg: float = 0.0,
+    sideways: float = 0.0,
+) -> list[CommandPair]:
+    """``count`` cause-and-effect pairs of exact geometry in a landmark field.
+
+    Each pair starts at a random pose in the middle of the field (at least 2 units from every
+    landmark, so that nothing is under the robot), executes a random command uniform within
+    the limits, and pairs the codes seen before and after. With offsets, the second code is
+    seen from the reached pose turned by ``heading_offset_deg`` (one way or the other, at
+    random) and moved ``sideways`` to its left or right: pairs no single command explains.
+
+    Args:
+        count: the number of pairs.
+        rng: where every random number comes from.
+        field: the landmarks; a random field of :data:`LANDMARKS` from ``rng`` when ``None``.
+        limits: the command limits.
+        columns: the descriptor columns of the codes.
+        heading_offset_deg: the heading offset of the second pose, degrees.
+        sideways: the sideways offset of the second pose, world units.
+    """
+    field = LandmarkField.random(rng) if field is None else field
+    pairs: list[CommandPair] = []
+    low, high = 0.25 * WORKSPACE, 0.75 * WORKSPACE
+    while len(pairs) < count:
+        x, y = (float(v) for v in rng.uniform(low, high, 2))
+        if np.min(np.hypot(*(field.points - np.array([x, y])).T)) < 2.0 + limits.max_move:
+            continue
+        heading = float(rng.uniform(-math.pi, math.pi))
+        command = Command(
+            float(rng.uniform(-limits.max_turn, limits.max_turn)),
+            float(rng.uniform(0.0, limits.max_move)),
+        )
+        before = field.code(x, y, heading, columns)
+        x1, y1, h1 = execute(x, y, heading, command)
+        if heading_offset_deg or sideways:
+            sign = rng.choice([-1.0, 1.0], 2)
+            x1 -= sign[0] * sideways * math.sin(h1)
+            y1 += sign[0] * sideways * math.cos(h1)
+            h1 += sign[1] * math.radians(heading_offset_deg)
+        pairs.append(CommandPair(before, command, field.code(x1, y1, h1, columns)))
+    return pairs
+
+
+def _wrap(angle: NDArray[np.float64]) -> NDArray[np.float64]:
+    wrapped: NDArray[np.float64] = (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return wrapped
+
+
+# -- the kit's pairs ---------------------------------------------------------------------------
+
+
+@functools.cache
+def kit_field() -> LandmarkField:
+    """The kit's fixed landmark field (seeded, the same on every machine)."""
+    return LandmarkField.random(rng_for(0, "kit", "inverse_memory", "field"))
+
+
+@functools.cache
+def _cached_pairs(kind: str, count: int) -> tuple[CommandPair, ...]:
+    rng = rng_for(0, "kit", "inverse_memory", kind)
+    offset = OFF_HEADING_DEG if kind == "off-heading" else 0.0
+    return tuple(exact_pairs(count, rng, field=kit_field(), heading_offset_deg=offset))
+
+
+def kit_pairs(kind: str = "training", count: int | None = None) -> list[CommandPair]:
+    """The kit's exact pairs of one kind, always the same ones.
+
+    Args:
+        kind: ``"training"`` (:data:`TRAINING_PAIRS` by default), ``"held-out"``
+            (:data:`HELD_OUT_PAIRS`), or ``"off-heading"`` (held-out pairs whose second pose
+            is turned :data:`OFF_HEADING_DEG` beyond the command).
+        count: how many; the kind's default when ``None``.
+
+    Returns:
+        A new list (the pairs themselves are shared and must not be changed).
+    """
+    if kind not in ("training", "held-out", "off-heading"):
+        raise ValueError(f"no kit pairs of kind {kind!r}")
+    default = TRAINING_PAIRS if kind == "training" else HELD_OUT_PAIRS
+    return list(_cached_pairs(kind, default if count is None else count))
+
+
+# -- building memories -------------------------------------------------------------------------
+
+
+def make_context(*, seed: int = 0) -> MemoryContext:
+    """The :class:`MemoryContext` the kit builds memories with: the paper's limits in a
+    workspace of 100 and the generator ``rng_for(seed, "inverse_memory")``."""
+    return MemoryContext(KIT_LIMITS, rng_for(seed, "inverse_memory"))
+
+
+def _source(impl_or_factory: MemorySource) -> tuple[Callable[..., Any], type | None, str]:
+    if isinstance(impl_or_factory, Implementation):
+        impl = impl_or_factory
+        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
+    factory = impl_or_factory
+    options = getattr(factory, "Options", None)
+    name = getattr(factory, "__qualname__", repr(factory))
+    return factory, options if isinstance(options, type) else None, f"inverse_memory {name!r}"
+
+
+def _options(options_type: type | None, options: object, where: str) -> Any:
+    if options is None:
+        return options_type() if options_type is not None else None
+    if isinstance(options, Mapping):
+        try:
+            return build_options(options_type, options, where)
+        except UserError as exc:
+            raise ConformanceError(f"{where}: {exc}") from None
+    return options
+
+
+def make_memory(
+    impl_or_factory: MemorySource, options: object = None, *, seed: int = 0
+) -> InverseMemory:
+    """Build an inverse memory the way a run would, for checking it.
+
+    Args:
+        impl_or_factory: a registered implementation, or a bare factory (its ``Options``
+            attribute, if any, gives the default options).
+        options: an options instance, a mapping of option values, or ``None`` for defaults.
+        seed: the seed of the memory's generator.
+
+    Raises:
+        ConformanceError: the factory raised, or built something that is not an inverse
+            memory.
+    """
+    factory, options_type, where = _source(impl_or_factory)
+    opts = _options(options_type, options, where)
+    try:
+        memory = factory(opts, make_context(seed=seed))
+    except Exception as exc:
+        raise ConformanceError(
+            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
+            f"{exc}; it must build from its default options and a MemoryContext."
+        ) from None
+    try:
+        check_contract("inverse_memory", where, memory)
+    except PluginError as exc:
+        raise ConformanceError(
+            f"{exc} An inverse memory needs train, estimate, reachable, state and load_state."
+        ) from None
+    result: InverseMemory = memory
+    return result
+
+
+def trained_memory(
+    impl_or_factory: MemorySource,
+    options: object = None,
+    *,
+    seed: int = 0,
+    pairs: Sequence[CommandPair] | None = None,
+) -> InverseMemory:
+    """A memory built by :func:`make_memory` and trained on ``pairs`` (the kit's training
+    pairs when ``None``; it gets its own copy of the list).
+
+    Raises:
+        ConformanceError: it does not build, or ``train`` raised.
+    """
+    memory = make_memory(impl_or_factory, options, seed=seed)
+    pairs = kit_pairs("training") if pairs is None else list(pairs)
+    try:
+        memory.train(pairs)
+    except Exception as exc:
+        raise ConformanceError(
+            f"train() on the kit's {len(pairs)} exact pairs raised {type(exc).__name__}: {exc}; "
+            f"a memory must learn from any cause-and-effect pairs within the limits."
+        ) from None
+    return memory
+
+
+def _estimates(memory: InverseMemory, pairs: Sequence[CommandPair]) -> list[Command | None]:
+    out: list[Command | None] = []
+    for i, pair in enumerate(pairs):
+        try:
+            estimate = memory.estimate(pair.before, pair.after)
+        except Exception as exc:
+            raise ConformanceError(
+                f"estimate() on held-out pair {i} raised {type(exc).__name__}: {exc}; return "
+                f"None when the views give no estimate."
+            ) from None
+        if estimate is not None and not isinstance(estimate, Command):
+            raise ConformanceError(
+                f"estimate() on held-out pair {i} returned a {type(estimate).__name__}; return a "
+                f"viewatlas.contracts.Command or None."
+            )
+        out.append(estimate)
+    return out
+
+
+def _differs(a: Command | None, b: Command | None, tolerance: float) -> bool:
+    if a is None or b is None:
+        return (a is None) != (b is None)
+    return abs(a.turn - b.turn) > tolerance or abs(a.move - b.move) > tolerance
+
+
+def _show(command: Command | None) -> str:
+    if command is None:
+        return "None"
+    return f"(turn {command.turn_deg:.6g} deg, move {command.move:.6g})"
+
+
+def _twin(code: Code) -> Code:
+    """An equal code that is another object, with its own arrays."""
+    return Code(code.symbols, code.descriptors.copy(), code.fov, code.max_range, code.compass)
+
+
+# -- the checks --------------------------------------------------------------------------------
+
+
+def check_memory_builds(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that the memory builds from its default options and has every method.
+
+    Raises:
+        ConformanceError: the factory raised, or its result lacks a method of the contract.
+    """
+    make_memory(impl_or_factory, options)
+
+
+def check_memory_deterministic(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that training is deterministic for a seed: two memories built with the same seed
+    and trained on the same pairs give the same estimates (within 1e-9) on held-out pairs.
+
+    Raises:
+        ConformanceError: the estimates differ; the message names the first pair that differs.
+    """
+    first = _estimates(trained_memory(impl_or_factory, options), kit_pairs("held-out"))
+    second = _estimates(trained_memory(impl_or_factory, options), kit_pairs("held-out"))
+    for i, (a, b) in enumerate(zip(first, second, strict=True)):
+        if _differs(a, b, 1e-9):
+            raise ConformanceError(
+                f"two memories built with seed 0 and trained on the same pairs estimate "
+                f"differently on held-out pair {i}: {_show(a)} and {_show(b)}; draw every random "
+                f"number from context.rng and do not depend on global state."
+            )
+
+
+def check_memory_zero_command(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that the estimate between a code and itself, or an equal copy of it, is the zero
+    command (within :data:`ZERO_TOLERANCE`).
+
+    Raises:
+        ConformanceError: an estimate is ``None`` or not zero.
+    """
+    memory = trained_memory(impl_or_factory, options, pairs=kit_pairs("training", 300))
+    for i, pair in enumerate(kit_pairs("held-out", 40)):
+        for what, other in (("itself", pair.before), ("an equal copy", _twin(pair.before))):
+            try:
+                estimate = memory.estimate(pair.before, other)
+            except Exception as exc:
+                raise ConformanceError(
+                    f"estimate() of held-out code {i} against {what} raised "
+                    f"{type(exc).__name__}: {exc}."
+                ) from None
+            if estimate is None or _differs(estimate, ZERO_COMMAND, ZERO_TOLERANCE):
+                raise ConformanceError(
+                    f"the estimate of held-out code {i} ({len(pair.before)} objects) against "
+                    f"{what} is {_show(estimate)}, not the zero command; a view is reached from "
+                    f"itself by no motion (no constant term in the memory)."
+                )
+
+
+def check_memory_held_out_accuracy(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that estimates on held-out exact pairs are close to the executed commands.
+
+    Trained on :data:`TRAINING_PAIRS` exact pairs, the memory must estimate
+    :data:`HELD_OUT_PAIRS` others with an RMS turn error of at most
+    :data:`MAX_RMSE_TURN_DEG` degrees and an RMS move error of at most
+    :data:`MAX_RMSE_MOVE` of the largest move, leaving at most :data:`MAX_NO_ESTIMATE` of them
+    without an estimate.
+
+    Raises:
+        ConformanceError: an error or the share without an estimate is too large.
+    """
+    memory = trained_memory(impl_or_factory, options)
+    pairs = kit_pairs("held-out")
+    estimates = _estimates(memory, pairs)
+    turn = [e.turn - p.command.turn for e, p in zip(estimates, pairs, strict=True) if e]
+    move = [e.move - p.command.move for e, p in zip(estimates, pairs, strict=True) if e]
+    missing = 1.0 - len(turn) / len(pairs)
+    if missing > MAX_NO_ESTIMATE:
+        raise ConformanceError(
+            f"the memory gave no estimate for {missing:.0%} of the kit's held-out exact pairs "
+            f"(at most {MAX_NO_ESTIMATE:.0%}); every pair shares about 15 objects with known "
+            f"shifts."
+        )
+    rmse_turn = math.degrees(math.sqrt(float(np.mean(np.square(turn)))))
+    rmse_move = math.sqrt(float(np.mean(np.square(move)))) / KIT_LIMITS.max_move
+    if rmse_turn > MAX_RMSE_TURN_DEG or rmse_move > MAX_RMSE_MOVE:
+        raise ConformanceError(
+            f"on the kit's held-out exact pairs the RMS errors are {rmse_turn:.3f} deg of turn "
+            f"and {rmse_move:.3f} of the largest move (at most {MAX_RMSE_TURN_DEG} deg and "
+            f"{MAX_RMSE_MOVE}); the estimate must follow the objects' shifts, learned from the "
+            f"training pairs."
+        )
+
+
+def check_memory_state_round_trip(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that ``state()`` is JSON data and that a fresh memory given it by
+    ``load_state()`` (after ``json.dumps`` and ``json.loads``) estimates the same (within
+    1e-9) and decides reachability the same on held-out pairs.
+
+    Raises:
+        ConformanceError: the state is not JSON-compatible, loading it raised, or the loaded
+            memory answers differently.
+    """
+    memory = trained_memory(impl_or_factory, options, pairs=kit_pairs("training", 400))
+    try:
+        text = json.dumps(memory.state())
+    except (TypeError, ValueError) as exc:
+        raise ConformanceError(
+            f"state() is not JSON-compatible ({exc}); return only dicts, lists, str, int, "
+            f"float, bool and None (numpy arrays: .tolist())."
+        ) from None
+    loaded = make_memory(impl_or_factory, options, seed=1)
+    try:
+        loaded.load_state(json.loads(text))
+    except Exception as exc:
+        raise ConformanceError(
+            f"load_state() of what state() returned raised {type(exc).__name__}: {exc}."
+        ) from None
+    pairs = kit_pairs("held-out", 60)
+    for i, (a, b) in enumerate(
+        zip(_estimates(memory, pairs), _estimates(loaded, pairs), strict=True)
+    ):
+        if _differs(a, b, 1e-9):
+            raise ConformanceError(
+                f"after state(), json.dumps, json.loads and load_state() the memory estimates "
+                f"held-out pair {i} as {_show(b)} instead of {_show(a)}; state() must hold all "
+                f"that was learned, at full precision."
+            )
+    for i, pair in enumerate(pairs):
+        if (
+            memory.reachable(pair.before, pair.after).reachable
+            != loaded.reachable(pair.before, pair.after).reachable
+        ):
+            raise ConformanceError(
+                f"after the round trip through state() the memory decides reachability of "
+                f"held-out pair {i} differently; state() must hold all that was learned."
+            )
+
+
+def check_memory_does_not_mutate(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check that training, estimating and the test on reachability change neither the list
+    of pairs nor any code or command in it.
+
+    Raises:
+        ConformanceError: the list was reordered or changed, or a code's symbols or
+            descriptors changed.
+    """
+    pairs = exact_pairs(200, rng_for(0, "kit", "inverse_memory", "mutation"), field=kit_field())
+    snapshot = [(p, copy.deepcopy((p.before, p.command, p.after))) for p in pairs]
+    given = list(pairs)
+    memory = make_memory(impl_or_factory, options)
+    try:
+        memory.train(given)
+    except Exception as exc:
+        raise ConformanceError(f"train() raised {type(exc).__name__}: {exc}.") from None
+    if len(given) != len(pairs) or any(g is not p for g, p in zip(given, pairs, strict=False)):
+        raise ConformanceError(
+            "train() reordered or changed the list of pairs it was given; a memory must not "
+            "change what it is given: work on a copy (sorted(pairs, ...), rng.permutation)."
+        )
+    for pair in pairs[:40]:
+        memory.estimate(pair.before, pair.after)
+        memory.reachable(pair.before, pair.after)
+    for i, (pair, (before, command, after)) in enumerate(snapshot):
+        for what, now, then in (("before", pair.before, before), ("after", pair.after, after)):
+            if not now.equals(then):
+                raise ConformanceError(
+                    f"pair {i}'s code {what} changed while the memory trained, estimated or "
+                    f"tested reachability; a memory must not change what it is given."
+                )
+        if pair.command != command:
+            raise ConformanceError(f"pair {i}'s command changed while the memory trained.")
+
+
+def check_memory_reachability(impl_or_factory: MemorySource, options: object = None) -> None:
+    """Check the test on reachability (TR): a code is reachable from itself with the zero
+    command; ``reachable()`` returns a :class:`~viewatlas.contracts.Reachability` whose
+    positive answers carry a command; it accepts at least :data:`MIN_ACCEPTED` of held-out
+    one-command pairs and at most :data:`MAX_ACCEPTED_OFF_HEADING` of pairs turned
+    :data:`OFF_HEADING_DEG` beyond their command (strict on heading).
+
+    Raises:
+        ConformanceError: one of these does not hold; the message says which.
+    """
+    memory = trained_memory(impl_or_factory, options)
+
+    def answer(a: Code, b: Code, what: str) -> Reachability:
+        try:
+            result = memory.reachable(a, b)
+        except Exception as exc:
+            raise ConformanceError(
+                f"reachable() on {what} raised {type(exc).__name__}: {exc}."
+            ) from None
+        if not isinstance(result, Reachability):
+            raise ConformanceError(
+                f"reachable() on {what} returned a {type(result).__name__}; return a "
+                f"viewatlas.contracts.Reachability."
+            )
+        if result.reachable and result.command is None:
+            raise ConformanceError(
+                f"reachable() on {what} says reachable but gives no command; a positive TR "
+                f"carries the estimated command."
+            )
+        return result
+
+    held = kit_pairs("held-out")
+    for i, pair in enumerate(held[:20]):
+        itself = answer(pair.before, pair.before, f"held-out code {i} against itself")
+        if not itself.reachable or _differs(itself.command, ZERO_COMMAND, ZERO_TOLERANCE):
+            raise ConformanceError(
+                f"reachable() of held-out code {i} from itself is {itself.reachable} with "
+                f"command {_show(itself.command)}; a view is reachable from itself by the zero "
+                f"command."
+            )
+    accepted = np.mean([answer(p.before, p.after, "a held-out pair").reachable for p in held])
+    if accepted < MIN_ACCEPTED:
+        raise ConformanceError(
+            f"the test on reachability accepts only {accepted:.0%} of the kit's held-out "
+            f"one-command pairs (at least {MIN_ACCEPTED:.0%}); each was made by one command "
+            f"within the limits."
+        )
+    off = kit_pairs("off-heading")
+    wrong = np.mean([answer(p.before, p.after, "an off-heading pair").reachable for p in off])
+    if wrong > MAX_ACCEPTED_OFF_HEADING:
+        raise ConformanceError(
+            f"the test on reachability accepts {wrong:.0%} of the kit's pairs turned "
+            f"{OFF_HEADING_DEG:g} deg beyond one command (at most "
+            f"{MAX_ACCEPTED_OFF_HEADING:.0%}); a turn beyond the limits is no single command."
+        )
+
+
+# -- the catalogue ---------------------------------------------------------------------------
+
+
+def _register(check: Callable[[MemorySource], None], *, gate: bool = False) -> None:
+    def run(impl: Implementation, world: object) -> None:
+        check(impl)
+
+    slot_check("inverse_memory", check.__name__, gate=gate)(run)
+
+
+_register(check_memory_builds, gate=True)
+_register(check_memory_deterministic)
+_register(check_memory_zero_command)
+_register(check_memory_held_out_accuracy)
+_register(check_memory_state_round_trip)
+_register(check_memory_does_not_mutate)
+_register(check_memory_reachability)
+
+
+__all__ = [
+    "HELD_OUT_PAIRS",
+    "KIT_LIMITS",
+    "LANDMARKS",
+    "MAX_ACCEPTED_OFF_HEADING",
+    "MAX_NO_ESTIMATE",
+    "MAX_RMSE_MOVE",
+    "MAX_RMSE_TURN_DEG",
+    "MIN_ACCEPTED",
+    "OFF_HEADING_DEG",
+    "TRAINING_PAIRS",
+    "WORKSPACE",
+    "ZERO_TOLERANCE",
+    "LandmarkField",
+    "MemorySource",
+    "check_memory_builds",
+    "check_memory_deterministic",
+    "check_memory_does_not_mutate",
+    "check_memory_held_out_accuracy",
+    "check_memory_reachability",
+    "check_memory_state_round_trip",
+    "check_memory_zero_command",
+    "exact_pairs",
+    "execute",
+    "kit_field",
+    "kit_pairs",
+    "make_context",
+    "make_memory",
+    "trained_memory",
+]
