@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml scripts/ensure-system.sh
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/viewatlas render --out $(OUT)
+	$(BIN)/viewatlas learn --out $(OUT)
 
 test: lint typecheck contracts unit
 

@@ -24,6 +24,8 @@ from viewatlas.errors import ConfigError
 from viewatlas.registry import MULTI_SLOTS, SLOTS
 
 DEFAULT_SOURCE = "the embedded default config"
+ANCHOR_TABLE = "anchor"
+"""The sub-table of ``[heavy_change]`` with the options of the anchor test's instance."""
 SET_SOURCE = "--set"
 
 
@@ -74,7 +76,13 @@ class Config:
         if slot in MULTI_SLOTS:
             sub = table.get(name, {})
             return dict(sub) if isinstance(sub, Mapping) else {}
-        return {k: v for k, v in table.items() if k != "use"}
+        return {k: v for k, v in table.items() if k not in ("use", ANCHOR_TABLE)}
+
+    def anchor_table(self) -> dict[str, Any]:
+        """The options that differ for the heavy-change test against a neighbourhood's anchor
+        (``[heavy_change.anchor]``), which compares views several commands apart."""
+        sub = self.data.get("heavy_change", {}).get(ANCHOR_TABLE, {})
+        return dict(sub) if isinstance(sub, Mapping) else {}
 
     def with_values(self, values: Mapping[str, Any], source: str = SET_SOURCE) -> Config:
         """A copy with dotted keys set (checked like ``--set``)."""

@@ -95,6 +95,11 @@ class Views:
         return out
 
     @property
+    def compass(self) -> NDArray[np.float64]:
+        """The compass reading of each RV (radians; NaN without one)."""
+        return self._compass[: len(self.codes)]
+
+    @property
     def steps(self) -> NDArray[np.int64]:
         """The step of the flow at which each RV was read."""
         return self._steps[: len(self.codes)]

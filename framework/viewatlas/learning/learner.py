@@ -29,6 +29,7 @@ import numpy as np
 from psygnal import Signal
 
 from viewatlas.contracts import (
+    Candidates,
     Code,
     Command,
     HeavyChangeTest,
@@ -49,6 +50,7 @@ from viewatlas.learning.events import (
 )
 
 HC_REFERENCES = ("previous", "previous+crv", "previous+anchor")
+MERGE_TESTS = ("thc", "closure")
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,10 @@ class LearnerOptions:
         loop_candidates: how many of the best non-heavy loop-closure candidates are tried
             with TR, best score first.
         deep_surgery: after a merge, also test the entrances and the exits of the merged
-            neighbourhoods against each other, merging those with no heavy change.
+            neighbourhoods against each other, merging those that show the same place.
+        merge_test: when two RVs show the same place for the surgery: ``"thc"`` (no heavy
+            change, the paper) or ``"closure"`` (also kept by the loop filters and reachable
+            by TR one way or the other, as for a loop closure).
         check_invariants: check every invariant of the atlas after every step (slow; tests).
     """
 
@@ -71,6 +76,7 @@ class LearnerOptions:
     tr_hops: int = 2
     loop_candidates: int = 5
     deep_surgery: bool = True
+    merge_test: str = "closure"
     check_invariants: bool = False
 
     def __post_init__(self) -> None:
@@ -80,6 +86,11 @@ class LearnerOptions:
             raise ConfigError(
                 f"learner.hc_reference must be one of {', '.join(HC_REFERENCES)}, "
                 f"not {self.hc_reference!r}."
+            )
+        if self.merge_test not in MERGE_TESTS:
+            raise ConfigError(
+                f"learner.merge_test must be one of {', '.join(MERGE_TESTS)}, "
+                f"not {self.merge_test!r}."
             )
         if self.tr_hops < 0 or self.loop_candidates < 1:
             raise ConfigError("learner.tr_hops must be >= 0 and learner.loop_candidates >= 1.")
@@ -109,6 +120,8 @@ class Learner:
         memory: the trained inverse memory (TR).
         filters: the loop-closure filters, in the order they apply.
         options: the learner's options.
+        reference_test: the THC used against CRV or the anchor (views several commands apart,
+            so it may tolerate more motion); by default ``heavy_change``.
     """
 
     view_added = Signal(ViewAdded)
@@ -126,9 +139,11 @@ class Learner:
         memory: InverseMemory,
         filters: Sequence[LoopFilter] = (),
         options: LearnerOptions | None = None,
+        reference_test: HeavyChangeTest | None = None,
     ) -> None:
         self.encoder = encoder
         self.thc = heavy_change
+        self.reference_thc = reference_test or heavy_change
         self.memory = memory
         self.filters = list(filters)
         self.options = options or LearnerOptions()
@@ -194,9 +209,9 @@ class Learner:
         if self.cn is None:
             return False
         if reference == "previous+crv" and self.crv is not None:
-            return self.thc.compare(self.atlas.code(self.crv), code).heavy
+            return self.reference_thc.compare(self.atlas.code(self.crv), code).heavy
         if reference == "previous+anchor" and self._entry_view is not None:
-            return self.thc.compare(self.atlas.code(self._entry_view), code).heavy
+            return self.reference_thc.compare(self.atlas.code(self._entry_view), code).heavy
         return False
 
     def _reaching(self, views: Sequence[int], code: Code) -> int | None:
@@ -316,18 +331,14 @@ class Learner:
         self._set_location(self.atlas.views.owner_of(old_view), old_view, entered=True)
 
     def _surgery(self, cn: int, crv: int, on: int) -> int:
-        """Merge CN with the neighbourhood of an entrance of ON whose view shows no heavy
-        change against CRV; with deep surgery, continue over entrances and exits."""
+        """Merge CN with the neighbourhood of an entrance of ON whose view shows the same
+        place as CRV; with deep surgery, continue over entrances and exits."""
         entrances = [
             e for e in sorted(self.atlas.neighbourhood(on).entrances) if e.neighbourhood != cn
         ]
-        if not entrances:
-            return cn
-        decisions = self.thc.compare_many(
-            self.atlas.code(crv), [self.atlas.code(e.view) for e in entrances]
-        )
-        for entrance, decision in zip(entrances, decisions, strict=True):
-            if decision.heavy or entrance.neighbourhood not in self.atlas:
+        same = self._same_place(crv, [e.view for e in entrances])
+        for entrance, ok in zip(entrances, same, strict=True):
+            if not ok or entrance.neighbourhood not in self.atlas:
                 continue
             cn = self._merge(entrance.neighbourhood, cn, crv, entrance.view)
             if self.options.deep_surgery:
@@ -336,8 +347,8 @@ class Learner:
         return cn
 
     def _deep_surgery(self, nid: int) -> int:
-        """Merge neighbourhoods that enter (or are exits of) ``nid`` through views with no
-        heavy change between them: they are one place under two ids."""
+        """Merge neighbourhoods that enter (or are exits of) ``nid`` through views that show
+        the same place: they are one place under two ids."""
         changed = True
         while changed and nid in self.atlas:
             changed = False
@@ -346,12 +357,7 @@ class Learner:
                 pair = self._equivalent_pair(group)
                 if pair is not None:
                     a, b = pair
-                    kept = self._merge(
-                        min(a.neighbourhood, b.neighbourhood),
-                        max(a.neighbourhood, b.neighbourhood),
-                        a.view,
-                        b.view,
-                    )
+                    kept = self._merge(a.neighbourhood, b.neighbourhood, a.view, b.view)
                     nid = kept if nid in (a.neighbourhood, b.neighbourhood) else nid
                     changed = True
                     break
@@ -360,15 +366,44 @@ class Learner:
     def _equivalent_pair(self, links: Sequence[Link]) -> tuple[Link, Link] | None:
         for i, a in enumerate(links):
             others = [b for b in links[i + 1 :] if b.neighbourhood != a.neighbourhood]
-            if not others:
-                continue
-            decisions = self.thc.compare_many(
-                self.atlas.code(a.view), [self.atlas.code(b.view) for b in others]
-            )
-            for b, decision in zip(others, decisions, strict=True):
-                if not decision.heavy:
+            same = self._same_place(a.view, [b.view for b in others])
+            for b, ok in zip(others, same, strict=True):
+                if ok:
                     return a, b
         return None
+
+    def _same_place(self, view: int, others: Sequence[int]) -> list[bool]:
+        """Whether each RV of ``others`` shows the same place as RV ``view``.
+
+        The paper's surgery asks only for no heavy change. With ``merge_test = "closure"``
+        a merge needs what a loop closure needs: the loop-closure filters keep the pair and
+        TR reaches one view from the other (either way), since one wrong merge folds the atlas.
+        """
+        if not others:
+            return []
+        code = self.atlas.code(view)
+        codes = [self.atlas.code(o) for o in others]
+        same = [not d.heavy for d in self.thc.compare_many(code, codes)]
+        if self.options.merge_test == "thc" or not any(same):
+            return same
+        views = self.atlas.views
+        ids = np.asarray(others, dtype=np.int64)
+        candidates = Candidates(ids, codes, views.compass[ids], views.steps[ids])
+        keep = np.arange(len(ids), dtype=np.intp)
+        for loop_filter in self.filters:
+            if not len(keep):
+                break
+            keep = keep[loop_filter.select(code, views.step_of(view), candidates.take(keep))]
+        kept = set(keep.tolist())
+        return [
+            ok
+            and i in kept
+            and (
+                self.memory.reachable(code, codes[i]).reachable
+                or self.memory.reachable(codes[i], code).reachable
+            )
+            for i, ok in enumerate(same)
+        ]
 
     def _merge(self, a: int, b: int, evidence_a: int, evidence_b: int) -> int:
         """Merge the younger of ``a`` and ``b`` into the older; return the one kept."""

@@ -55,6 +55,7 @@ class Components:
 
     encoder: ViewEncoder
     heavy_change: HeavyChangeTest
+    reference_test: HeavyChangeTest
     memory: InverseMemory
     filters: list[LoopFilter]
     names: dict[str, list[str]]
@@ -87,18 +88,23 @@ def build_components(
 
     encoder = one("view_encoder")
     heavy_change = one("heavy_change")
+    name = names["heavy_change"][0]
+    reference_test = heavy_change
+    if config.anchor_table():
+        table = {**config.plugin_table("heavy_change", name), **config.anchor_table()}
+        anchor = ComponentContext(session.limits, rng_for(seed, "heavy_change", name, "anchor"))
+        reference_test = host.build("heavy_change", name, table, anchor)
     memory = one("inverse_memory")
     filters = []
     oracle = truth.oracle if truth is not None else None
     for name in config.selected("loop_filters"):
-        context = LoopFilterContext(
-            session.limits, rng_for(seed, "loop_filters", name), oracle=oracle
-        )
+        rng = rng_for(seed, "loop_filters", name)
+        table = config.plugin_table("loop_filters", name)
         filters.append(
-            host.build("loop_filters", name, config.plugin_table("loop_filters", name), context)
+            host.build("loop_filters", name, table, LoopFilterContext(session.limits, rng, oracle))
         )
     names["loop_filters"] = config.selected("loop_filters")
-    return Components(encoder, heavy_change, memory, filters, names)
+    return Components(encoder, heavy_change, reference_test, memory, filters, names)
 
 
 class LearnRun:
@@ -136,7 +142,9 @@ class LearnRun:
         self.components = build_components(config, self.host, self.session, self.truth)
         options = LearnerOptions(**config.data["learner"])
         c = self.components
-        self.learner = Learner(c.encoder, c.heavy_change, c.memory, c.filters, options)
+        self.learner = Learner(
+            c.encoder, c.heavy_change, c.memory, c.filters, options, c.reference_test
+        )
         self.truth.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
@@ -145,6 +153,7 @@ class LearnRun:
         self.memory_figures: dict[str, Any] = {}
         self.learning_seconds = 0.0
         self.learning_steps = 0
+        self.learnt_steps = 0  # the learner's steps before the localisation lap
 
     # -- stages -----------------------------------------------------------------------
 
@@ -152,10 +161,15 @@ class LearnRun:
         """Stage 1: train the inverse memory on random pairs; measure it on held-out ones."""
         table = self.config.data["training"]
         encoder, memory = self.components.encoder, self.components.memory
-        seed = self.config.seed
-        pairs = collect_pairs(self.session, encoder, table["pairs"], rng_for(seed, "training"))
+        seed, session = self.config.seed, self.session
+        # The training stage reads views with a sensor of its own: the flow's noise and compass
+        # readings are then the same whether the memory was trained in this run or restored.
+        sensor = session.make_sensor("training")
+        count = table["pairs"]
+        pairs = collect_pairs(session, encoder, count, rng_for(seed, "training"), sensor=sensor)
         memory.train(pairs)
-        held = collect_pairs(self.session, encoder, table["held_out"], rng_for(seed, "held-out"))
+        count = table["held_out"]
+        held = collect_pairs(session, encoder, count, rng_for(seed, "held-out"), sensor=sensor)
         error = memory_error(memory, held, self.session.limits)
         self.memory_figures = {
             "memory_rmse_turn_deg": error.rmse_turn_deg,
@@ -199,7 +213,7 @@ class LearnRun:
         laps_target = self.config.data["driver"]["laps"] if isinstance(driver, LoopDriver) else 0
         steps_target = self.config.data["driver"]["steps"]
         total = steps_target or None
-        laps_done = driver.laps_done
+        statistics = self.statistics
         started = time.perf_counter()
         steps = 0
         with tqdm(
@@ -210,22 +224,25 @@ class LearnRun:
             disable=not self.progress,
         ) as bar:
             while (command := driver.next_command(self.session.pose)) is not None:
-                done, view = self.session.step(command)
-                self.learner.process(done.executed, view)
-                steps += 1
-                bar.update(1)
-                if driver.laps_done != laps_done:
-                    laps_done = driver.laps_done
-                    self.statistics.end_lap()
+                # The driver counts a lap as it hands out the first command of the next one.
+                while driver.laps_done > statistics.laps:
+                    statistics.end_lap()
                     bar.set_postfix(
-                        lap=f"{laps_done}/{laps_target}" if laps_target else laps_done,
+                        lap=f"{statistics.laps}/{laps_target}" if laps_target else statistics.laps,
                         views=len(self.learner.atlas.views),
                         active=len(self.learner.atlas),
                         refresh=False,
                     )
+                done, view = self.session.step(command)
+                self.learner.process(done.executed, view)
+                steps += 1
+                bar.update(1)
         self.learning_seconds += time.perf_counter() - started
         self.learning_steps += steps
+        while driver.laps_done > statistics.laps:  # the last lap ends as the driver stops
+            statistics.end_lap()
         self.statistics.finish()
+        self.learnt_steps = self.learner.step
 
     def localise(self) -> None:
         """Stage 3: one more lap (or LOCALISATION_STEPS steps) with the atlas frozen."""
@@ -297,7 +314,7 @@ class LearnRun:
             "world": self.world.name,
             "seed": self.config.seed,
             "driver": self.config.data["driver"]["use"],
-            "steps": self.learner.step if self.learner.started else 0,
+            "steps": self.learnt_steps,
             "laps": sum(1 for r in rows if not r.partial),
             "views": len(atlas.views),
             "neighbourhoods_introduced": rows[-1].introduced if rows else len(atlas),

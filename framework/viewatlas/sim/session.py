@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, View
+from viewatlas.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.seeding import rng_for
 from viewatlas.sim.compass import Compass
@@ -72,23 +73,40 @@ class Session:
         self.truth: GroundTruth | None = None  # the ground truth of a learning run
 
     def _build_sensor(self) -> Sensor:
+        sensor = self.make_sensor()
+        self.plugins["sensor"] = self.config.selected("sensor")
+        return sensor
+
+    def make_sensor(self, stream: str = "") -> Sensor:
+        """A new instance of the configured sensor, with its own random generators.
+
+        ``stream`` names the instance: the session's own sensor is ``""``; another name (for
+        example ``"training"``) gives an instance whose noise and compass readings are drawn
+        from generators of their own, so using it changes nothing in the session's flow.
+
+        Raises:
+            ConfigError: no sensor is selected, or an option is unknown.
+            PluginError: the sensor plugin cannot be found or fails to start.
+        """
         names = self.config.selected("sensor")
         if not names:
-            from viewatlas.errors import ConfigError
-
             raise ConfigError("no sensor is selected: set sensor.use to a sensor's name.")
         name = names[0]
+        keys = (stream,) if stream else ()
+        compass = self.compass
+        if stream and compass is not None:
+            noise = self.config.data["compass"]["noise_deg"]
+            compass = Compass(noise, rng_for(self.config.seed, "compass", *keys))
         context = SensorContext(
             world=self.world,
             scene=self.scene,
-            rng=rng_for(self.config.seed, "sensor", name),
-            compass=self.compass,
+            rng=rng_for(self.config.seed, "sensor", name, *keys),
+            compass=compass,
             seed=self.config.seed,
         )
         sensor: Sensor = self.host.build(
             "sensor", name, self.config.plugin_table("sensor", name), context
         )
-        self.plugins["sensor"] = [name]
         return sensor
 
     @property

@@ -1,0 +1,122 @@
+"""The main job end to end: outputs, the model file, resuming, and bad model files."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+
+from viewatlas.cli import main
+from viewatlas.learning.model import load_model
+
+FAST = ["--set", "training.pairs=400", "--set", "training.held_out=100", "--quiet"]
+
+REPORT_KEYS = {
+    "steps",
+    "laps",
+    "views",
+    "neighbourhoods_introduced",
+    "neighbourhoods_merged",
+    "neighbourhoods_active",
+    "loop_closures",
+    "loop_closure_precision",
+    "merges",
+    "merge_precision",
+    "localization_accuracy",
+    "localization_unknown",
+    "stabilized_at_lap",
+    "neighbourhood_spread_p90",
+    "memory_rmse_turn_deg",
+    "memory_rmse_move",
+    "supervisor_calls",
+    "steps_per_second",
+    "plugins",
+}
+
+
+@pytest.fixture(scope="module")
+def three_laps(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("learn") / "three"
+    assert main(["learn", "--laps", "3", "--out", str(out), *FAST]) == 0
+    return out
+
+
+def test_learn_writes_every_output(three_laps: Path) -> None:
+    for name in ("supervisor.png", "atlas.png", "stats.png", "range.png"):
+        image = cv2.imread(str(three_laps / name))
+        assert image is not None and image.std() > 5, name
+    rows = list(csv.reader((three_laps / "stats.csv").open()))
+    assert rows[0] == ["lap", "commands", "views", "introduced", "merged", "active"]
+    assert [r[0] for r in rows[1:]] == ["1", "2", "3"]
+    report = json.loads((three_laps / "report.json").read_text())
+    assert set(report) >= REPORT_KEYS
+    assert report["laps"] == 3 and report["plugins"]["view_encoder"] == "singular-points"
+    assert report["neighbourhoods_active"] == int(rows[-1][5])
+    assert report["views"] == int(rows[-1][2])
+
+
+def test_learning_the_paper_loop_recognises_the_route(three_laps: Path) -> None:
+    report = json.loads((three_laps / "report.json").read_text())
+    # the route is closed on the second lap and followed afterwards
+    assert report["loop_closures"] >= 1 and report["loop_closure_precision"] == 1.0
+    assert report["merge_precision"] in (None, 1.0)
+    assert report["localization_accuracy"] >= 0.9
+    rows = list(csv.DictReader((three_laps / "stats.csv").open()))
+    added = [int(rows[0]["views"])] + [
+        int(b["views"]) - int(a["views"]) for a, b in itertools.pairwise(rows)
+    ]
+    assert added[-1] <= 0.3 * added[0]  # VIEWS saturates on the repeated route
+    assert int(rows[-1]["active"]) >= 5
+
+
+def test_model_file_reads_back_equal(three_laps: Path) -> None:
+    from viewatlas.learning.atlas import Atlas
+
+    model = load_model(three_laps)
+    atlas = Atlas.from_dict(model.learner["atlas"])
+    atlas.check()
+    assert atlas.to_dict() == model.learner["atlas"]
+    assert model.config["seed"] == 1 and model.plugins["inverse_memory"][0]["name"] == "kohonen"
+
+
+def test_resuming_gives_the_uninterrupted_result(tmp_path: Path) -> None:
+    noisy = ["--set", "sensor.noise_rel=0.01"]
+    whole = tmp_path / "whole"
+    assert main(["learn", "--laps", "2", "--out", str(whole), *FAST, *noisy]) == 0
+    part = tmp_path / "part"
+    assert main(["learn", "--laps", "1", "--out", str(part), *FAST, *noisy]) == 0
+    assert main(["learn", "--resume", str(part), "--laps", "2", *FAST]) == 0
+    a, b = load_model(whole), load_model(part)
+    assert json.dumps(a.learner, sort_keys=True) == json.dumps(b.learner, sort_keys=True)
+    assert a.run["statistics"] == b.run["statistics"]
+    assert (whole / "stats.csv").read_text() == (part / "stats.csv").read_text()
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ('{"format": "viewatlas-model", "version": 1, "learner": {', "corrupt or truncated"),
+        ('{"format": "viewatlas-model", "version": 99}', "has format version 99"),
+        ("[1, 2, 3]", "is not a viewatlas model file"),
+    ],
+)
+def test_a_bad_model_is_one_sentence_and_is_left_untouched(
+    tmp_path: Path, content: str, message: str
+) -> None:
+    (tmp_path / "model.json").write_text(content)
+    result = subprocess.run(
+        [sys.executable, "-m", "viewatlas.cli", "learn", "--resume", str(tmp_path), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert (tmp_path / "model.json").read_text() == content
