@@ -38,6 +38,9 @@ bench: $(STAMP)
 	$(BIN)/python bench/sensor.py --json --quiet
 	$(BIN)/python bench/learn.py --json --quiet
 	$(BIN)/python bench/loop_search.py --json
+	$(BIN)/python bench/encoder.py --json --quiet
+	$(BIN)/python bench/heavy_change.py --json --quiet
+	$(BIN)/python bench/memory.py --json --quiet
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache .pytest_cache .import_linter_cache

@@ -95,8 +95,20 @@ def test_config_reference_lists_every_default_key_and_no_other() -> None:
 def test_config_reference_lists_every_option_of_the_default_plugins() -> None:
     host = PluginHost()
     text = (ROOT / "docs" / "config.md").read_text()
-    for slot in ("sensor", "observers"):
+    checked = 0
+    for slot in SLOTS:
         for impl in host.registry(slot):
-            section = text.split(f"### `{impl.name}`", 1)[1].split("###", 1)[0]
-            documented = set(re.findall(r"^\| `([a-z_]+)` \|", section, flags=re.M))
-            assert documented == set(impl.default_options()), impl.name
+            if impl.provenance.distribution != "viewatlas":
+                continue  # a plugin installed beside the default distribution
+            heading = f"### `{impl.name}`"
+            assert heading in text, f"docs/config.md has no section {heading} ({slot})"
+            section = text.split(heading, 1)[1].split("###", 1)[0]
+            rows = re.findall(r"^\| `([a-z_]+)` \| `([^`]*)` \|", section, flags=re.M)
+            documented = {option: tomllib.loads(f"v = {cell}")["v"] for option, cell in rows}
+            defaults = {
+                option: list(value) if isinstance(value, tuple) else value
+                for option, value in impl.default_options().items()
+            }
+            assert documented == defaults, f"{slot} {impl.name!r}"
+            checked += 1
+    assert checked >= len(SLOTS)

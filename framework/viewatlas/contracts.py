@@ -12,7 +12,7 @@ count counter-clockwise from the robot's heading; the robot frame has x ahead, y
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol, overload, runtime_checkable
 
@@ -342,6 +342,9 @@ class CodeSelection(Sequence[Code]):
         if isinstance(i, slice):
             return CodeSelection(self._store, self._index[i])
         return self._store[int(self._index[i])]
+
+    def __iter__(self) -> Iterator[Code]:
+        return map(self._store.__getitem__, self._index.tolist())
 
     def select(self, positions: NDArray[np.intp]) -> CodeSelection:
         """The codes at ``positions`` of this selection."""

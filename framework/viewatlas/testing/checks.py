@@ -356,6 +356,9 @@ SLOT_CHECK_MODULES["heavy_change"] = "viewatlas.testing.heavy_change_checks"
 
 KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
     "sensor": frozenset({"pose", "batch", "deterministic", "replay"}),
+    "view_encoder": frozenset({"deterministic"}),
+    "heavy_change": frozenset({"symmetric"}),
+    "inverse_memory": frozenset({"deterministic"}),
     "loop_filters": frozenset({"needs-compass", "heading-filter", "needs-oracle"}),
 }
 """The capabilities the kit reads, per slot: a declared one close to these is likely a typo."""

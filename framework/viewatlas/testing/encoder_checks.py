@@ -29,7 +29,7 @@ from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
 from viewatlas.sim.world import World
-from viewatlas.testing.checks import KNOWN_CAPABILITIES, ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
 
 EncoderSource = Implementation | Callable[..., Any]
@@ -43,8 +43,6 @@ TINY_NOISE = 1e-6
 """The relative range noise an encoder's symbols must not notice."""
 TINY_TOLERANCE = 1e-3
 """How far (relative, and radians for bearings) descriptors may move under :data:`TINY_NOISE`."""
-
-KNOWN_CAPABILITIES.setdefault("view_encoder", frozenset({"deterministic"}))
 
 
 # -- views -----------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
 from viewatlas.sim.world import World
-from viewatlas.testing.checks import KNOWN_CAPABILITIES, ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, slot_check
 
 HeavyChangeSource = Implementation | Callable[..., Any]
 """A registered heavy-change implementation, or a bare factory ``factory(options, context)``."""
@@ -49,8 +49,6 @@ SCORE_TOLERANCE = 1e-9
 """How far (relative) two scores that must be equal may differ."""
 OPS = frozenset({"replace", "insert", "delete"})
 """The operations of a prescription."""
-
-KNOWN_CAPABILITIES.setdefault("heavy_change", frozenset({"symmetric"}))
 
 
 # -- codes ---------------------------------------------------------------------------------------
