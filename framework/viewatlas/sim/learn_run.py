@@ -165,11 +165,17 @@ class LearnRun:
         # The training stage reads views with a sensor of its own: the flow's noise and compass
         # readings are then the same whether the memory was trained in this run or restored.
         sensor = session.make_sensor("training")
-        count = table["pairs"]
-        pairs = collect_pairs(session, encoder, count, rng_for(seed, "training"), sensor=sensor)
-        memory.train(pairs)
-        count = table["held_out"]
-        held = collect_pairs(session, encoder, count, rng_for(seed, "held-out"), sensor=sensor)
+        total = table["pairs"] + table["held_out"]
+        with tqdm(total=total, unit="pair", desc="training", disable=not self.progress) as bar:
+            count = table["pairs"]
+            rng = rng_for(seed, "training")
+            pairs = collect_pairs(session, encoder, count, rng, sensor=sensor)
+            memory.train(pairs)
+            bar.update(count)
+            count = table["held_out"]
+            rng = rng_for(seed, "held-out")
+            held = collect_pairs(session, encoder, count, rng, sensor=sensor)
+            bar.update(count)
         error = memory_error(memory, held, self.session.limits)
         self.memory_figures = {
             "memory_rmse_turn_deg": error.rmse_turn_deg,
@@ -223,24 +229,27 @@ class LearnRun:
             desc="learning",
             disable=not self.progress,
         ) as bar:
-            while (command := driver.next_command(self.session.pose)) is not None:
-                # The driver counts a lap as it hands out the first command of the next one.
+
+            def close_laps() -> None:
+                # The driver counts a lap as it hands out the first command of the next one,
+                # or as it stops after the last.
                 while driver.laps_done > statistics.laps:
                     statistics.end_lap()
                     bar.set_postfix(
                         lap=f"{statistics.laps}/{laps_target}" if laps_target else statistics.laps,
                         views=len(self.learner.atlas.views),
                         active=len(self.learner.atlas),
-                        refresh=False,
                     )
+
+            while (command := driver.next_command(self.session.pose)) is not None:
+                close_laps()
                 done, view = self.session.step(command)
                 self.learner.process(done.executed, view)
                 steps += 1
                 bar.update(1)
+            close_laps()
         self.learning_seconds += time.perf_counter() - started
         self.learning_steps += steps
-        while driver.laps_done > statistics.laps:  # the last lap ends as the driver stops
-            statistics.end_lap()
         self.statistics.finish()
         self.learnt_steps = self.learner.step
 
