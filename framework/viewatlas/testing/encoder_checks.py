@@ -16,19 +16,19 @@ synthetic views with no-return beams. Build an encoder for your own checks with
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import build_options
 from viewatlas.contracts import BEARING, RANGE, Code, CommandLimits, ComponentContext, View
-from viewatlas.errors import PluginError, UserError
+from viewatlas.errors import PluginError
 from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
 from viewatlas.sim.world import World
+from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
 
@@ -112,16 +112,6 @@ def make_context(*, seed: int = 0) -> ComponentContext:
     return ComponentContext(limits=limits, rng=rng_for(seed, "view_encoder"))
 
 
-def _source(impl_or_factory: EncoderSource) -> tuple[Callable[..., Any], type | None, str]:
-    if isinstance(impl_or_factory, Implementation):
-        impl = impl_or_factory
-        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
-    factory = impl_or_factory
-    options = getattr(factory, "Options", None)
-    name = getattr(factory, "__qualname__", repr(factory))
-    return factory, options if isinstance(options, type) else None, f"view_encoder {name!r}"
-
-
 def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed: int = 0) -> Any:
     """Build an encoder the way a run would, for checking it.
 
@@ -136,16 +126,9 @@ def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed
     Raises:
         ConformanceError: the factory raised, or built something without ``encode``.
     """
-    factory, options_type, where = _source(impl_or_factory)
-    if options is None:
-        opts = options_type() if options_type is not None else None
-    elif isinstance(options, Mapping):
-        try:
-            opts = build_options(options_type, options, where)
-        except UserError as exc:
-            raise ConformanceError(f"{where}: {exc}") from None
-    else:
-        opts = options
+    src = source(impl_or_factory, "view_encoder")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     try:
         encoder = factory(opts, make_context(seed=seed))
     except Exception as exc:

@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import build_options
 from viewatlas.contracts import (
     ALPHABET,
     Candidates,
@@ -42,10 +41,11 @@ from viewatlas.contracts import (
     LoopFilter,
     LoopFilterContext,
 )
-from viewatlas.errors import ConfigError, PluginError, UserError
+from viewatlas.errors import ConfigError, PluginError
 from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
+from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
 FilterSource = Implementation | Callable[..., Any]
@@ -100,35 +100,6 @@ def make_context(
     return LoopFilterContext(KIT_LIMITS, rng_for(seed, "loop_filters"), oracle)
 
 
-def _source(
-    impl_or_factory: FilterSource,
-) -> tuple[Callable[..., Any], type | None, str, frozenset[str]]:
-    if isinstance(impl_or_factory, Implementation):
-        impl = impl_or_factory
-        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}", impl.capabilities
-    factory = impl_or_factory
-    options = getattr(factory, "Options", None)
-    name = getattr(factory, "__qualname__", repr(factory))
-    capabilities = frozenset(getattr(factory, "capabilities", ()))
-    return (
-        factory,
-        options if isinstance(options, type) else None,
-        f"loop filter {name!r}",
-        (capabilities),
-    )
-
-
-def _options(options_type: type | None, options: object, where: str) -> Any:
-    if options is None:
-        return options_type() if options_type is not None else None
-    if isinstance(options, Mapping):
-        try:
-            return build_options(options_type, options, where)
-        except UserError as exc:
-            raise ConformanceError(f"{where}: {exc}") from None
-    return options
-
-
 def make_filter(
     impl_or_factory: FilterSource,
     options: object = None,
@@ -148,8 +119,9 @@ def make_filter(
     Raises:
         ConformanceError: the factory raised, or built something that is not a loop filter.
     """
-    factory, options_type, where, _ = _source(impl_or_factory)
-    opts = _options(options_type, options, where)
+    src = source(impl_or_factory, "loop filter")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     context = make_context(seed=seed, oracle=CountingOracle() if oracle is None else oracle)
     try:
         component = factory(opts, context)
@@ -359,7 +331,7 @@ def check_filter_returns_subset(impl_or_factory: FilterSource, options: object =
     Raises:
         ConformanceError: a result is not such an array, or ``select`` raised.
     """
-    _, _, _, capabilities = _source(impl_or_factory)
+    capabilities = source(impl_or_factory, "loop filter").capabilities
     loop_filter = make_filter(impl_or_factory, options)
     for scenario in _scenarios_for(capabilities):
         _positions(_select_in(loop_filter, scenario), len(scenario.candidates), scenario.what)
@@ -374,7 +346,7 @@ def check_filter_idempotent(impl_or_factory: FilterSource, options: object = Non
     Raises:
         ConformanceError: the second pass drops or reorders candidates the first one kept.
     """
-    _, _, _, capabilities = _source(impl_or_factory)
+    capabilities = source(impl_or_factory, "loop filter").capabilities
     loop_filter = make_filter(impl_or_factory, options)
     for scenario in _scenarios_for(capabilities):
         first = _positions(
@@ -420,7 +392,7 @@ def check_filter_does_not_mutate(impl_or_factory: FilterSource, options: object 
     Raises:
         ConformanceError: something the filter was given changed; the message names it.
     """
-    _, _, _, capabilities = _source(impl_or_factory)
+    capabilities = source(impl_or_factory, "loop filter").capabilities
     loop_filter = make_filter(impl_or_factory, options)
     for scenario in _scenarios_for(capabilities):
         current, candidates = scenario.current, scenario.candidates
@@ -537,8 +509,9 @@ def check_filter_heading_limit(impl_or_factory: FilterSource, options: object = 
         ConformanceError: the options have no ``limit_deg``, or a candidate is kept or dropped
             wrongly; the message names its heading.
     """
-    _, options_type, where, _ = _source(impl_or_factory)
-    base = _options(options_type, options, where)
+    src = source(impl_or_factory, "loop filter")
+    options_type, where = src.options, src.where
+    base = kit_options(options_type, options, where)
     default_limit = getattr(base, "limit_deg", None)
     if (
         base is None
@@ -605,8 +578,9 @@ def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = N
         ConformanceError: the factory builds without an oracle, or the calls are not asked,
             not counted, or their answers not followed.
     """
-    factory, options_type, where, _ = _source(impl_or_factory)
-    opts = _options(options_type, options, where)
+    src = source(impl_or_factory, "loop filter")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     try:
         factory(opts, make_context(oracle=None))
     except ConfigError:

@@ -18,13 +18,12 @@ empty code, a code of one symbol and a full-circle code. Build a test for your o
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from rapidfuzz.distance import Levenshtein
 
-from viewatlas.config import build_options
 from viewatlas.contracts import (
     BEARING,
     RANGE,
@@ -33,11 +32,12 @@ from viewatlas.contracts import (
     ComponentContext,
     HeavyChange,
 )
-from viewatlas.errors import PluginError, UserError
+from viewatlas.errors import PluginError
 from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
 from viewatlas.sim.world import World
+from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
 HeavyChangeSource = Implementation | Callable[..., Any]
@@ -153,16 +153,6 @@ def make_context(*, seed: int = 0) -> ComponentContext:
     return ComponentContext(limits=limits, rng=rng_for(seed, "heavy_change"))
 
 
-def _source(impl_or_factory: HeavyChangeSource) -> tuple[Callable[..., Any], type | None, str]:
-    if isinstance(impl_or_factory, Implementation):
-        impl = impl_or_factory
-        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
-    factory = impl_or_factory
-    options = getattr(factory, "Options", None)
-    name = getattr(factory, "__qualname__", repr(factory))
-    return factory, options if isinstance(options, type) else None, f"heavy_change {name!r}"
-
-
 def make_heavy_change(
     impl_or_factory: HeavyChangeSource, options: object = None, *, seed: int = 0
 ) -> Any:
@@ -180,16 +170,9 @@ def make_heavy_change(
         ConformanceError: the factory raised, or built something without ``compare`` and
             ``compare_many``.
     """
-    factory, options_type, where = _source(impl_or_factory)
-    if options is None:
-        opts = options_type() if options_type is not None else None
-    elif isinstance(options, Mapping):
-        try:
-            opts = build_options(options_type, options, where)
-        except UserError as exc:
-            raise ConformanceError(f"{where}: {exc}") from None
-    else:
-        opts = options
+    src = source(impl_or_factory, "heavy_change")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     try:
         test = factory(opts, make_context(seed=seed))
     except Exception as exc:

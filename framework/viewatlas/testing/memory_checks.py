@@ -21,14 +21,13 @@ import copy
 import functools
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import build_options
 from viewatlas.contracts import (
     ALPHABET,
     ZERO_COMMAND,
@@ -40,10 +39,11 @@ from viewatlas.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.errors import PluginError, UserError
+from viewatlas.errors import PluginError
 from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
+from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
 MemorySource = Implementation | Callable[..., Any]
@@ -242,27 +242,6 @@ def make_context(*, seed: int = 0) -> MemoryContext:
     return MemoryContext(KIT_LIMITS, rng_for(seed, "inverse_memory"))
 
 
-def _source(impl_or_factory: MemorySource) -> tuple[Callable[..., Any], type | None, str]:
-    if isinstance(impl_or_factory, Implementation):
-        impl = impl_or_factory
-        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
-    factory = impl_or_factory
-    options = getattr(factory, "Options", None)
-    name = getattr(factory, "__qualname__", repr(factory))
-    return factory, options if isinstance(options, type) else None, f"inverse_memory {name!r}"
-
-
-def _options(options_type: type | None, options: object, where: str) -> Any:
-    if options is None:
-        return options_type() if options_type is not None else None
-    if isinstance(options, Mapping):
-        try:
-            return build_options(options_type, options, where)
-        except UserError as exc:
-            raise ConformanceError(f"{where}: {exc}") from None
-    return options
-
-
 def make_memory(
     impl_or_factory: MemorySource, options: object = None, *, seed: int = 0
 ) -> InverseMemory:
@@ -278,8 +257,9 @@ def make_memory(
         ConformanceError: the factory raised, or built something that is not an inverse
             memory.
     """
-    factory, options_type, where = _source(impl_or_factory)
-    opts = _options(options_type, options, where)
+    src = source(impl_or_factory, "inverse_memory")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     try:
         memory = factory(opts, make_context(seed=seed))
     except Exception as exc:

@@ -16,16 +16,15 @@ import dataclasses
 import functools
 import math
 import weakref
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable
 from typing import Any, get_args
 
 import numpy as np
 from matplotlib.path import Path as PolygonPath
 from numpy.typing import NDArray
 
-from viewatlas.config import build_options
 from viewatlas.contracts import NoReturn, View, ViewBatch
-from viewatlas.errors import PluginError, UserError
+from viewatlas.errors import PluginError
 from viewatlas.host import check_contract
 from viewatlas.registry import Implementation
 from viewatlas.seeding import rng_for
@@ -34,6 +33,7 @@ from viewatlas.sim.contracts import Sensor, SensorContext, SensorInfo
 from viewatlas.sim.pose import Pose
 from viewatlas.sim.scene import WorldScene
 from viewatlas.sim.world import World
+from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
 SensorSource = Implementation | Callable[..., Any]
@@ -140,27 +140,6 @@ def make_context(
     )
 
 
-def _source(impl_or_factory: SensorSource) -> tuple[Callable[..., Any], type | None, str]:
-    if isinstance(impl_or_factory, Implementation):
-        impl = impl_or_factory
-        return impl.factory, impl.options, f"{impl.slot} {impl.name!r}"
-    factory = impl_or_factory
-    options = getattr(factory, "Options", None)
-    name = getattr(factory, "__qualname__", repr(factory))
-    return factory, options if isinstance(options, type) else None, f"sensor {name!r}"
-
-
-def _options(options_type: type | None, options: object, where: str) -> Any:
-    if options is None:
-        return options_type() if options_type is not None else None
-    if isinstance(options, Mapping):
-        try:
-            return build_options(options_type, options, where)
-        except UserError as exc:
-            raise ConformanceError(f"{where}: {exc}") from None
-    return options
-
-
 def make_sensor(
     impl_or_factory: SensorSource,
     options: object = None,
@@ -184,8 +163,9 @@ def make_sensor(
     Raises:
         ConformanceError: the factory raised, or built something that is not a sensor.
     """
-    factory, options_type, where = _source(impl_or_factory)
-    opts = _options(options_type, options, where)
+    src = source(impl_or_factory, "sensor")
+    factory, options_type, where = src.factory, src.options, src.where
+    opts = kit_options(options_type, options, where)
     context = make_context(seed=seed, world=world, compass=compass)
     try:
         sensor = factory(opts, context)
@@ -745,8 +725,9 @@ def _small_options(
     impl_or_factory: SensorSource, options: object, true: NDArray[np.float64]
 ) -> Any:
     """The sensor's options with ``max_range`` set so that about half the beams miss."""
-    _, options_type, where = _source(impl_or_factory)
-    base = _options(options_type, options, where)
+    src = source(impl_or_factory, "sensor")
+    options_type, where = src.options, src.where
+    base = kit_options(options_type, options, where)
     if base is None or not dataclasses.is_dataclass(base) or isinstance(base, type):
         return None
     names = {f.name for f in dataclasses.fields(base)}
