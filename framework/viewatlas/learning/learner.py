@@ -21,6 +21,7 @@ The learner sees codes, commands and compass readings only: never a pose.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -49,7 +50,7 @@ from viewatlas.learning.events import (
     ViewAdded,
 )
 
-HC_REFERENCES = ("previous", "previous+crv", "previous+anchor")
+HC_REFERENCES = ("previous", "previous+crv", "previous+entry", "previous+anchor")
 MERGE_TESTS = ("thc", "closure")
 
 
@@ -59,11 +60,16 @@ class LearnerOptions:
 
     Attributes:
         hc_reference: what CV is tested for a heavy change against: the previous view only
-            (the paper), or also CRV, or also the anchor of CN (the view through which the
-            robot entered it), which keeps neighbourhoods local.
+            (the paper), or also CRV, or also the view through which the robot entered CN
+            (``previous+entry``), or also CN's anchor, its first RV (``previous+anchor``): the
+            last two keep a neighbourhood local, the anchor also across visits.
         tr_hops: TR tries the RVs of CN within this many view-graph hops of CRV (CRV first).
         loop_candidates: how many of the best non-heavy loop-closure candidates are tried
             with TR, best score first.
+        closure_max_score: a loop-closure candidate's THC score must also be at most this
+            (a stricter limit than the heavy-change threshold; ``inf``: no extra limit).
+        closure_min_matches: TR of a loop closure must match at least this many singular
+            points between the two views (0: whatever the memory needs).
         deep_surgery: after a merge, also test the entrances and the exits of the merged
             neighbourhoods against each other, merging those that show the same place.
         merge_test: when two RVs show the same place for the surgery: ``"thc"`` (no heavy
@@ -75,6 +81,8 @@ class LearnerOptions:
     hc_reference: str = "previous+anchor"
     tr_hops: int = 2
     loop_candidates: int = 5
+    closure_max_score: float = math.inf
+    closure_min_matches: int = 0
     deep_surgery: bool = True
     merge_test: str = "closure"
     check_invariants: bool = False
@@ -210,8 +218,11 @@ class Learner:
             return False
         if reference == "previous+crv" and self.crv is not None:
             return self.reference_thc.compare(self.atlas.code(self.crv), code).heavy
-        if reference == "previous+anchor" and self._entry_view is not None:
+        if reference == "previous+entry" and self._entry_view is not None:
             return self.reference_thc.compare(self.atlas.code(self._entry_view), code).heavy
+        if reference == "previous+anchor":
+            anchor = self.atlas.neighbourhood(self.cn).anchor
+            return self.reference_thc.compare(self.atlas.code(anchor), code).heavy
         return False
 
     def _reaching(self, views: Sequence[int], code: Code) -> int | None:
@@ -309,13 +320,17 @@ class Learner:
         if not len(candidates):
             return None
         decisions = self.thc.compare_many(code, candidates.codes)
-        scores = np.array([d.score if not d.heavy else np.inf for d in decisions])
+        limit = self.options.closure_max_score
+        scores = np.array(
+            [d.score if not d.heavy and d.score <= limit else np.inf for d in decisions]
+        )
         order = np.argsort(scores, kind="stable")[: self.options.loop_candidates]
         for position in order:
             if not np.isfinite(scores[position]):
                 break
             vid = int(candidates.ids[position])
-            if self.memory.reachable(self.atlas.code(vid), code).reachable:
+            answer = self.memory.reachable(self.atlas.code(vid), code)
+            if answer.reachable and answer.matched >= self.options.closure_min_matches:
                 return vid
         return None
 
