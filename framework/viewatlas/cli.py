@@ -31,6 +31,18 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_driver_options(parser: argparse.ArgumentParser) -> None:
+    """The options that choose the world and the drive (see :func:`_driver_values`)."""
+    parser.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
+    parser.add_argument(
+        "--driver", choices=("loop", "random", "script"), help="default: driver.use"
+    )
+    parser.add_argument("--script", metavar="FILE", help="the command file of the script driver")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps (default 10)")
+    group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``viewatlas``."""
     parser = argparse.ArgumentParser(
@@ -59,12 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
         "drive", help="drive the robot with a driver, sensing after every command, offscreen"
     )
     _add_config_options(p)
-    p.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
-    p.add_argument("--driver", choices=("loop", "random", "script"), help="default: driver.use")
-    p.add_argument("--script", metavar="FILE", help="the command file of the script driver")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps to drive")
-    group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
+    _add_driver_options(p)
     p.add_argument("--out", type=Path, default=Path("runs/drive"), metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
 
@@ -72,12 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         "learn", help="train the memory, drive the robot and learn the atlas (the main job)"
     )
     _add_config_options(p)
-    p.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
-    p.add_argument("--driver", choices=("loop", "random", "script"), help="default: driver.use")
-    p.add_argument("--script", metavar="FILE", help="the command file of the script driver")
-    group = p.add_mutually_exclusive_group()
-    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps (default 10)")
-    group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
+    _add_driver_options(p)
     p.add_argument("--seed", type=int, metavar="S", help="the run's seed (default: seed)")
     p.add_argument("--resume", type=Path, metavar="DIR", help="continue from DIR's model.json")
     p.add_argument("--out", type=Path, metavar="DIR", help="default: runs/learn, or --resume DIR")

@@ -180,7 +180,7 @@ class Learner:
         code = self.encoder.encode(view)
         self.step = 0
         nid, vid = self.atlas.new_neighbourhood(code, 0)
-        self._set_location(nid, vid, entered=True)
+        self._set_location(nid, vid)
         self._previous, self._previous_view = code, vid
         self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, 0))
         self.view_added.emit(ViewAdded(vid, nid, 0))
@@ -294,7 +294,7 @@ class Learner:
         self.view_added.emit(ViewAdded(vid, nid, self.step))
         self._link(previous_cn, previous_crv, nid, vid)
         self.atlas.record_transition(previous_crv, vid)
-        self._set_location(nid, vid, entered=True)
+        self._set_location(nid, vid)
         return "new-neighbourhood"
 
     def _enter(self, nid: int, code: Code) -> None:
@@ -307,7 +307,7 @@ class Learner:
             self.view_added.emit(ViewAdded(found, nid, self.step))
         if previous_crv is not None:
             self.atlas.record_transition(previous_crv, found)
-        self._set_location(nid, found, entered=True)
+        self._set_location(nid, found)
 
     def search_loop_closure(self, code: Code, exclude: int | None) -> int | None:
         """An old RV, outside neighbourhood ``exclude``, that closes a loop with CV."""
@@ -343,7 +343,7 @@ class Learner:
         self.loop_closed.emit(LoopClosed(old_view, on, previous_cn, self.step))
         # The simple surgery: is CN one of ON's entrances under another id?
         self._surgery(previous_cn, previous_crv, on)
-        self._set_location(self.atlas.views.owner_of(old_view), old_view, entered=True)
+        self._set_location(self.atlas.views.owner_of(old_view), old_view)
 
     def _surgery(self, cn: int, crv: int, on: int) -> int:
         """Merge CN with the neighbourhood of an entrance of ON whose view shows the same
@@ -452,11 +452,11 @@ class Learner:
                 return "stay"
             for link in sorted(n.exits):
                 if self.memory.reachable(self.atlas.code(link.view), code).reachable:
-                    self._set_location(link.neighbourhood, link.view, entered=True)
+                    self._set_location(link.neighbourhood, link.view)
                     return "exit"
         found_view = self.search_loop_closure(code, exclude=None)
         if found_view is not None:
-            self._set_location(self.atlas.views.owner_of(found_view), found_view, entered=True)
+            self._set_location(self.atlas.views.owner_of(found_view), found_view)
             return "loop-closed"
         self.crv = None
         return "lost"
@@ -466,10 +466,10 @@ class Learner:
             self.atlas.record_transition(self.crv, vid)
         self.crv = vid
 
-    def _set_location(self, nid: int, vid: int, *, entered: bool) -> None:
+    def _set_location(self, nid: int, vid: int) -> None:
+        """The robot is in neighbourhood ``nid`` at RV ``vid``, having just entered it."""
         self.cn, self.crv = nid, vid
-        if entered:
-            self._entry_view = vid
+        self._entry_view = vid
 
     def _finish(self, outcome: str, heavy: bool) -> StepOutcome:
         if self.options.check_invariants:

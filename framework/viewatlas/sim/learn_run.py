@@ -345,8 +345,11 @@ class LearnRun:
     def run(self) -> list[Path]:
         """All stages; returns the files written."""
         self.learn()
-        written = [self.save_model()]
-        self.statistics_files(written)
+        written = [
+            self.save_model(),
+            self.statistics.write_csv(self.out_dir / "stats.csv"),
+            self.statistics.write_png(self.out_dir / "stats.png"),
+        ]
         self.localise()
         written.append(write_json(self.out_dir / "report.json", self.report()))
         written += write_run_info(
@@ -363,11 +366,6 @@ class LearnRun:
         written += self.session.close(self.out_dir)
         return written
 
-    def statistics_files(self, written: list[Path]) -> None:
-        """Write ``stats.csv`` and ``stats.png``."""
-        written.append(self.statistics.write_csv(self.out_dir / "stats.csv"))
-        written.append(self.statistics.write_png(self.out_dir / "stats.png"))
-
 
 def _resumed_config(config: Config, model: Model) -> Config:
     """The model's own configuration, with the driver's laps and steps taken from ``config``.
@@ -375,8 +373,6 @@ def _resumed_config(config: Config, model: Model) -> Config:
     Resuming must learn with the plugins and options the model was learnt with; only how far
     to drive may change.
     """
-    from viewatlas.config import Config as ConfigType
-
     data = dict(model.config)
     try:
         driver = dict(data["driver"])
@@ -385,4 +381,4 @@ def _resumed_config(config: Config, model: Model) -> Config:
     driver["laps"] = config.data["driver"]["laps"]
     driver["steps"] = config.data["driver"]["steps"]
     data["driver"] = driver
-    return ConfigType(data, {"driver.laps": "--laps", "driver.steps": "--steps"})
+    return Config(data, {"driver.laps": "--laps", "driver.steps": "--steps"})
