@@ -105,3 +105,9 @@ def test_plugin_options_are_checked_against_the_dataclass() -> None:
         build_options(_Options, {"beam": 90}, "sensor 'x'")
     with pytest.raises(ConfigError, match=r"'beams' .* must be an integer"):
         build_options(_Options, {"beams": 9.5}, "sensor 'x'")
+
+
+def test_the_learners_defaults_are_the_embedded_configs() -> None:
+    from viewatlas.learning.learner import LearnerOptions
+
+    assert LearnerOptions(**load_config().data["learner"]) == LearnerOptions()

@@ -21,7 +21,6 @@ The learner sees codes, commands and compass readings only: never a pose.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -52,6 +51,7 @@ from viewatlas.learning.events import (
 
 HC_REFERENCES = ("previous", "previous+crv", "previous+entry", "previous+anchor")
 MERGE_TESTS = ("thc", "closure")
+EXIT_SEARCHES = ("views", "neighbourhoods")
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,9 @@ class LearnerOptions:
             (a stricter limit than the heavy-change threshold; ``inf``: no extra limit).
         closure_min_matches: TR of a loop closure must match at least this many singular
             points between the two views (0: whatever the memory needs).
+        exit_search: after a heavy change, test the RVs of CN's exits (``"views"``, the
+            paper) or every RV of the neighbourhoods CN's exits lead to
+            (``"neighbourhoods"``).
         deep_surgery: after a merge, also test the entrances and the exits of the merged
             neighbourhoods against each other, merging those that show the same place.
         merge_test: when two RVs show the same place for the surgery: ``"thc"`` (no heavy
@@ -81,8 +84,9 @@ class LearnerOptions:
     hc_reference: str = "previous+anchor"
     tr_hops: int = 2
     loop_candidates: int = 5
-    closure_max_score: float = math.inf
-    closure_min_matches: int = 0
+    closure_max_score: float = 1.0
+    closure_min_matches: int = 3
+    exit_search: str = "neighbourhoods"
     deep_surgery: bool = True
     merge_test: str = "closure"
     check_invariants: bool = False
@@ -94,6 +98,11 @@ class LearnerOptions:
             raise ConfigError(
                 f"learner.hc_reference must be one of {', '.join(HC_REFERENCES)}, "
                 f"not {self.hc_reference!r}."
+            )
+        if self.exit_search not in EXIT_SEARCHES:
+            raise ConfigError(
+                f"learner.exit_search must be one of {', '.join(EXIT_SEARCHES)}, "
+                f"not {self.exit_search!r}."
             )
         if self.merge_test not in MERGE_TESTS:
             raise ConfigError(
@@ -271,8 +280,11 @@ class Learner:
 
     def _after_heavy_change(self, code: Code) -> str:
         assert self.cn is not None and self.crv is not None
-        # 1. the exits of CN
+        # 1. the exits of CN (their RVs, or every RV of the neighbourhoods they lead to)
         exits = sorted(self.atlas.neighbourhood(self.cn).exits)
+        if self.options.exit_search == "neighbourhoods":
+            targets = sorted({e.neighbourhood for e in exits})
+            exits = [Link(t, v) for t in targets for v in self.atlas.neighbourhood(t).views]
         if exits:
             decisions = self.thc.compare_many(code, [self.atlas.code(e.view) for e in exits])
             for link, decision in zip(exits, decisions, strict=True):
