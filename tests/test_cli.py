@@ -84,7 +84,7 @@ def test_plugins_marks_a_selection_that_does_not_exist(capsys: pytest.CaptureFix
     [
         (
             ["render", "--set", "sensor.use=range2d"],
-            "no sensor named 'range2d'; available: 'range1d'",
+            "no sensor named 'range2d'; available: 'camera-cv', 'range1d'",
         ),
         (["render", "--set", "sensor.beamz=3"], "unknown option 'beamz' for sensor 'range1d'"),
         (["render", "--pose", "1,2"], "--pose '1,2' must be three numbers X,Y,DEG."),

@@ -5,7 +5,10 @@ session's ``view_sensed`` signal (the latest view), and when the run closes writ
 
 * ``supervisor.png``: the supervisor's top view, like the paper's Fig. 1a: the world, the
   routes, the trajectory, the robot as a dark triangle and the beams of the latest view;
-* ``range.png``: the latest range image, like Fig. 1c (only when a view was sensed).
+* ``range.png``: the latest range image, like Fig. 1c (only when a view was sensed); when the
+  sensor is a camera (it keeps its latest image as ``last_image``, as ``camera-cv`` does), the
+  recovered ranges are drawn over the true ones, cast at the view's bearings from its pose;
+* ``camera.png``: the camera's latest image, like Fig. 1b (only with such a sensor).
 
 Each image is one method returning a :class:`~matplotlib.figure.Figure`, so adding an image is
 adding a method and a line in :meth:`Images.close`.
@@ -17,14 +20,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from viewatlas.atomic import atomic_path
 from viewatlas.errors import ConfigError
 from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
-from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, supervisor_figure
+from viewatlas.sim.drawing import (
+    WALL_COLOUR,
+    atlas_figure,
+    range_figure,
+    save_figure,
+    supervisor_figure,
+)
 from viewatlas.sim.events import StepDone, ViewSensed
 from viewatlas.sim.pose import Pose
 
@@ -136,18 +147,56 @@ class Images:
         title = f"ATLAS: {len(atlas)} neighbourhoods, {len(atlas.views)} reference views"
         return atlas_figure(atlas.graph, sizes, title=title, dpi=self.options.dpi)
 
-    def range_image(self) -> Figure | None:
-        """The latest range image (Fig. 1c), or ``None`` when no view was sensed."""
-        if self.latest is None:
+    def camera_image(self) -> NDArray[np.uint8] | None:
+        """The camera's latest RGB image (Fig. 1b), or ``None`` when the sensor keeps none."""
+        if self._session is None:
             return None
-        return range_figure(
-            self.latest.view,
-            title=f"range image after {self.latest.step} commands",
+        image = getattr(self._session.sensor, "last_image", None)
+        if image is None:
+            return None
+        return np.asarray(image, dtype=np.uint8)
+
+    def range_image(self) -> Figure | None:
+        """The latest range image (Fig. 1c), or ``None`` when no view was sensed.
+
+        With a camera sensor, the true ranges at the view's bearings (one ray cast from the
+        view's pose) are drawn under the recovered ones.
+        """
+        latest = self.latest
+        if latest is None:
+            return None
+        camera = self.camera_image() is not None
+        title = f"range image after {latest.step} commands"
+        fig = range_figure(
+            latest.view,
+            title=f"{title}, recovered from the camera" if camera else title,
             dpi=self.options.dpi,
         )
+        if camera:
+            session = self._connected()
+            view = latest.view
+            angles = latest.pose.heading + np.asarray(view.bearings, dtype=np.float64)
+            origins = np.repeat([[latest.pose.x, latest.pose.y]], angles.shape[0], axis=0)
+            directions = np.column_stack([np.cos(angles), np.sin(angles)])
+            true = session.scene.cast(origins, directions)
+            true[true >= view.max_range] = np.nan
+            ax = fig.axes[0]
+            ax.plot(
+                np.degrees(view.bearings),
+                true,
+                "-",
+                color=WALL_COLOUR,
+                linewidth=2.5,
+                alpha=0.5,
+                label="true range",
+                zorder=1,
+            )
+            ax.legend(loc="best", fontsize="small", framealpha=0.8)
+        return fig
 
     def close(self, out_dir: Path) -> list[Path]:
-        """Write ``supervisor.png`` and, when a view was sensed, ``range.png`` into ``out_dir``.
+        """Write ``supervisor.png``, ``range.png`` when a view was sensed, ``camera.png`` when
+        the sensor keeps an image, and ``atlas.png`` when something was learnt, into ``out_dir``.
 
         Returns:
             The paths written.
@@ -157,6 +206,13 @@ class Images:
         range_image = self.range_image()
         if range_image is not None:
             written.append(save_figure(range_image, out / "range.png"))
+        camera = self.camera_image()
+        if camera is not None:
+            target = out / "camera.png"
+            with atomic_path(target) as tmp:
+                if not cv2.imwrite(str(tmp), np.ascontiguousarray(camera[:, :, ::-1])):
+                    raise OSError(f"could not write {target}")
+            written.append(target)
         atlas = self.atlas()
         if atlas is not None:
             written.append(save_figure(atlas, out / "atlas.png"))
@@ -170,7 +226,7 @@ def viewatlas_register_observers(registry: Registry) -> None:
         "images",
         Images,
         options=ImagesOptions,
-        summary="PNG dumps: supervisor.png (Fig. 1a) and range.png (Fig. 1c)",
+        summary="PNG dumps: supervisor.png (Fig. 1a), range.png (Fig. 1c), camera.png (Fig. 1b)",
         capabilities=("images",),
     )
 
