@@ -40,8 +40,9 @@ def make(world: World, scene: WorldScene | None = None, seed: int = 0, **options
     context = SensorContext(
         world, scene or WorldScene(world), np.random.default_rng(seed), None, seed
     )
-    # The geometry tests use a plain 90-degree camera, one beam per column, unless they ask.
-    options = {"hfov_deg": 90.0, "beams": 0, **options}
+    # The geometry tests use a plain 90-degree camera with square pixels, one beam per column,
+    # unless they ask.
+    options = {"hfov_deg": 90.0, "vfov_deg": 0.0, "beams": 0, **options}
     return CameraCV(CameraCVOptions(**options), context)
 
 
@@ -128,6 +129,22 @@ def test_ranges_match_the_true_ones_within_the_targets(
     errors = relative_errors(sensor, paper_scene, free_poses(paper_world, paper_scene, 8, 5))
     assert np.median(errors) <= 0.01
     assert np.percentile(errors, 95) <= 0.05
+
+
+def test_the_default_wide_camera_with_its_own_vertical_focal_length_is_accurate(
+    paper_world: World, paper_scene: WorldScene
+) -> None:
+    context = SensorContext(paper_world, paper_scene, np.random.default_rng(0), None, 0)
+    wide = CameraCV(CameraCVOptions(), context)  # 160 x 120 degrees, 181 beams
+    assert wide.fy > 2.0 * wide.f  # non-square pixels: far walls stay tall
+    poses = free_poses(paper_world, paper_scene, 8, 5)
+    errors = relative_errors(wide, paper_scene, poses)
+    assert np.median(errors) <= 0.01
+    assert np.percentile(errors, 95) <= 0.05
+    square = CameraCV(CameraCVOptions(vfov_deg=0.0), context)
+    assert np.percentile(relative_errors(square, paper_scene, poses), 95) > np.percentile(
+        errors, 95
+    )
 
 
 def test_binned_beams_are_counter_clockwise_and_still_accurate(

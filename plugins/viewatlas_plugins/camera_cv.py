@@ -58,7 +58,7 @@ from viewatlas.sim.camera import (
     SKY_COLOUR,
     WALL_COLOUR,
     RenderSettings,
-    focal_length,
+    focal_lengths,
     render,
 )
 from viewatlas.sim.contracts import SensorContext, SensorInfo
@@ -76,6 +76,8 @@ class CameraCVOptions:
         width: the image width in pixels (also the number of columns, one beam each).
         height: the image height in pixels.
         hfov_deg: the horizontal field of view in degrees, in ``(0, 180)``.
+        vfov_deg: the vertical field of view in degrees, in ``(0, 180)``; ``0`` means square
+            pixels. A wide camera with square pixels sees far walls a few pixels tall.
         camera_height: the camera's height above the floor, world units; ``0`` means 0.4 times
             the world's wall height. It must be below the wall height.
         beams: the number of beams; ``0`` means one per column (``width``); fewer bin columns.
@@ -90,6 +92,7 @@ class CameraCVOptions:
     width: int = 320
     height: int = 240
     hfov_deg: float = 160.0
+    vfov_deg: float = 120.0
     camera_height: float = 0.0
     beams: int = 181
     pixel_noise: float = 0.0
@@ -124,6 +127,7 @@ class CameraCV:
             width=options.width,
             height=options.height,
             hfov_deg=float(options.hfov_deg),
+            vfov_deg=float(options.vfov_deg),
             camera_height=float(camera_height),
             supersample=options.supersample,
             pixel_noise=float(options.pixel_noise),
@@ -134,7 +138,7 @@ class CameraCV:
         self.wall_height = wall_height
         self.camera_height = float(camera_height)
         self.max_range = float(max_range)
-        self.f = focal_length(options.width, options.hfov_deg)
+        self.f, self.fy = focal_lengths(self.settings)
         self.cx = 0.5 * options.width
         self.cy = 0.5 * options.height
         u = np.arange(options.width, dtype=np.float64)
@@ -248,7 +252,7 @@ class CameraCV:
         e_bottom = self._edge(pixels, mask, wall, self._floor, bottom, cols, +1)
         top_cut = top <= 0
         bottom_cut = bottom >= rows - 1
-        f = self.f
+        f = self.fy
         with np.errstate(divide="ignore", invalid="ignore"):
             both = f * self.wall_height / (e_bottom - e_top)
             from_bottom = f * self.camera_height / (e_bottom - self.cy)
@@ -350,6 +354,12 @@ def _validate(
         and 0.0 < options.hfov_deg < 180.0
     ):
         raise bad("hfov_deg", "in (0, 180) degrees", options.hfov_deg)
+    if not (
+        isinstance(options.vfov_deg, (int, float))
+        and math.isfinite(options.vfov_deg)
+        and 0.0 <= options.vfov_deg < 180.0
+    ):
+        raise bad("vfov_deg", "in (0, 180) degrees, or 0 for square pixels", options.vfov_deg)
     if not (math.isfinite(options.camera_height) and options.camera_height >= 0.0):
         raise bad(
             "camera_height",

@@ -57,6 +57,8 @@ class RenderSettings:
         width: the image width in pixels.
         height: the image height in pixels.
         hfov_deg: the horizontal field of view in degrees, in ``(0, 180)``.
+        vfov_deg: the vertical field of view in degrees, in ``(0, 180)``; ``0`` means square
+            pixels (the vertical focal length equals the horizontal one).
         camera_height: the height of the camera's centre above the floor.
         supersample: render this many times larger in each direction, then shrink.
         pixel_noise: the standard deviation of the Gaussian pixel noise, grey levels.
@@ -68,6 +70,7 @@ class RenderSettings:
     width: int = 320
     height: int = 240
     hfov_deg: float = 90.0
+    vfov_deg: float = 0.0
     camera_height: float = 4.0
     supersample: int = 1
     pixel_noise: float = 0.0
@@ -84,6 +87,18 @@ def focal_length(width: int, hfov_deg: float) -> float:
     160.00000000000003
     """
     return 0.5 * width / math.tan(0.5 * math.radians(hfov_deg))
+
+
+def focal_lengths(settings: RenderSettings) -> tuple[float, float]:
+    """The horizontal and vertical focal lengths in pixels (equal for square pixels).
+
+    >>> focal_lengths(RenderSettings(width=320, height=240, hfov_deg=90.0, vfov_deg=90.0))
+    (160.0, 120.0)
+    """
+    fx = focal_length(settings.width, settings.hfov_deg)
+    if settings.vfov_deg <= 0.0:
+        return fx, fx
+    return fx, focal_length(settings.height, settings.vfov_deg)
 
 
 def segment_colours(scene: WorldScene, wall: RGB) -> NDArray[np.float32]:
@@ -129,23 +144,28 @@ def render(
     width = options.width * k
     height = options.height * k
     h = float(options.camera_height)
+    fx, fy = focal_lengths(options)
     c = math.cos(pose.heading)
     s = math.sin(pose.heading)
+    # A pinhole camera with its own horizontal and vertical focal lengths (non-square pixels
+    # let a wide camera keep tall walls): open3d's intrinsic/extrinsic form. Its camera frame
+    # has x to the right, y down and z ahead; row 0 of the result is the top of the image.
+    intrinsic = np.array([[fx * k, 0.0, 0.5 * width], [0.0, fy * k, 0.5 * height], [0.0, 0.0, 1.0]])
+    rotation = np.array([[s, -c, 0.0], [0.0, 0.0, -1.0], [c, s, 0.0]])  # right, down, ahead
+    extrinsic = np.eye(4)
+    extrinsic[:3, :3] = rotation
+    extrinsic[:3, 3] = -rotation @ np.array([pose.x, pose.y, h])
     rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
-        fov_deg=float(options.hfov_deg),
-        center=_tensor(pose.x + c, pose.y + s, h),
-        eye=_tensor(pose.x, pose.y, h),
-        up=_tensor(0.0, 0.0, 1.0),
+        intrinsic_matrix=o3d.core.Tensor.from_numpy(intrinsic),
+        extrinsic_matrix=o3d.core.Tensor.from_numpy(extrinsic),
         width_px=width,
         height_px=height,
     )
     hits = scene.scene.cast_rays(rays)
-    # open3d's image is rotated by 180 degrees (its row 0 looks down, its column 0 to the
-    # right): flip both axes so that row 0 is the top and column 0 the left of the image.
-    t_hit = hits["t_hit"].numpy()[::-1, ::-1]
-    ids = hits["primitive_ids"].numpy()[::-1, ::-1]
-    normals = hits["primitive_normals"].numpy()[::-1, ::-1]
-    dz = rays.numpy()[::-1, ::-1, 5]
+    t_hit = hits["t_hit"].numpy()
+    ids = hits["primitive_ids"].numpy()
+    normals = hits["primitive_normals"].numpy()
+    dz = rays.numpy()[..., 5]
     hit = np.isfinite(t_hit)
     with np.errstate(divide="ignore"):
         t_floor = np.where(dz < 0.0, -h / np.where(dz < 0.0, dz, -1.0), np.inf)
@@ -180,6 +200,7 @@ __all__ = [
     "WALL_COLOUR",
     "RenderSettings",
     "focal_length",
+    "focal_lengths",
     "render",
     "segment_colours",
 ]
