@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -269,6 +270,19 @@ def _check_framework_values(data: Mapping[str, Any], sources: Mapping[str, str])
     for key in ("laps", "steps"):
         if data["driver"][key] < 0:
             raise ConfigError(f"config key 'driver.{key}' {where('driver.' + key)} is < 0.")
+
+
+def require_non_negative(where: str, name: str, value: object) -> float:
+    """Check a plugin option that must be a finite number >= 0; return it as a float.
+
+    Raises:
+        ConfigError: one sentence naming ``where`` (the plugin) and the option.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{where}: option {name!r} must be a finite number, not {value!r}.")
+    if value < 0:
+        raise ConfigError(f"{where}: option {name!r} must be >= 0, not {value!r}.")
+    return float(value)
 
 
 def build_options(options_type: type | None, table: Mapping[str, Any], where: str) -> Any:

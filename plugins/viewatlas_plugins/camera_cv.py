@@ -26,7 +26,7 @@ are reversed). With fewer ``beams`` than columns, the columns are binned: a beam
 median of its columns' ranges and its bearing the median of their bearings.
 
 Example:
-    >>> from viewatlas.sim.pose import Pose
+    >>> from viewatlas.sim.pose import Pose, pose_rows
     >>> from viewatlas.sim.world import Robot, World
     >>> from viewatlas.sim.scene import WorldScene
     >>> from viewatlas.sim.contracts import SensorContext
@@ -62,7 +62,7 @@ from viewatlas.sim.camera import (
     render,
 )
 from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose
+from viewatlas.sim.pose import Pose, pose_rows
 
 _WHERE = "sensor 'camera-cv'"
 _KERNEL = np.ones((3, 1), dtype=np.uint8)
@@ -199,9 +199,7 @@ class CameraCV:
         Raises:
             ValueError: ``poses`` is not an ``(n, 3)`` array.
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        if poses.ndim != 2 or poses.shape[1] != 3:
-            raise ValueError(f"poses must be an (n, 3) array of [x, y, heading], not {poses.shape}")
+        poses = pose_rows(poses)
         ranges = np.empty((poses.shape[0], self._info.beams), dtype=np.float64)
         for i, (x, y, heading) in enumerate(poses):
             ranges[i] = self._ranges(Pose(float(x), float(y), float(heading)))

@@ -59,6 +59,7 @@ import numpy as np
 from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein as _Levenshtein
 
+from viewatlas.config import require_non_negative
 from viewatlas.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
@@ -197,16 +198,7 @@ def _validate(options: LevenshteinOptions) -> None:
                     f"vertex angles), not {value!r}."
                 )
             continue
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise ConfigError(
-                f"{_WHERE}: option {f.name!r} must be a finite number, not {value!r}."
-            )
-        if value < 0:
-            raise ConfigError(f"{_WHERE}: option {f.name!r} must be >= 0, not {value!r}.")
+        require_non_negative(_WHERE, f.name, value)
     if not options.range_tol_rel < 1.0:
         raise ConfigError(
             f"{_WHERE}: option 'range_tol_rel' must be below 1, not {options.range_tol_rel!r}."

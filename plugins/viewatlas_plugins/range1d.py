@@ -20,7 +20,7 @@ The measurement model, explicit and seeded:
   OpenGL"), see :func:`zbuffer_depth`.
 
 Example:
-    >>> from viewatlas.sim.pose import Pose
+    >>> from viewatlas.sim.pose import Pose, pose_rows
     >>> from viewatlas.sim.world import Robot, World
     >>> from viewatlas.sim.scene import WorldScene
     >>> from viewatlas.sim.contracts import SensorContext
@@ -48,7 +48,7 @@ from viewatlas.errors import ConfigError
 from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
 from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose
+from viewatlas.sim.pose import Pose, pose_rows
 
 Depth = Literal["linear", "zbuffer"]
 """How ranges are reported: as distances, or through the OpenGL depth-buffer transform."""
@@ -200,9 +200,7 @@ class Range1D:
         Raises:
             ValueError: ``poses`` is not an ``(n, 3)`` array.
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        if poses.ndim != 2 or poses.shape[1] != 3:
-            raise ValueError(f"poses must be an (n, 3) array of [x, y, heading], not {poses.shape}")
+        poses = pose_rows(poses)
         n = poses.shape[0]
         beams = self._info.beams
         if n == 0:

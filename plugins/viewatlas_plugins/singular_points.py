@@ -47,6 +47,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from viewatlas.config import require_non_negative
 from viewatlas.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
@@ -141,16 +142,7 @@ def _validate(options: SingularPointsOptions) -> None:
                     f"{_WHERE}: option 'min_face_beams' must be an integer >= 1, not {value!r}."
                 )
             continue
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise ConfigError(
-                f"{_WHERE}: option {f.name!r} must be a finite number, not {value!r}."
-            )
-        if value < 0:
-            raise ConfigError(f"{_WHERE}: option {f.name!r} must be >= 0, not {value!r}.")
+        require_non_negative(_WHERE, f.name, value)
     if options.split_tol_abs == 0 and options.split_tol_rel == 0:
         raise ConfigError(
             f"{_WHERE}: options 'split_tol_abs' and 'split_tol_rel' must not both be 0 "

@@ -46,3 +46,15 @@ class Pose:
     def heading_difference(self, other: Pose) -> float:
         """Absolute heading difference in radians, in [0, pi]."""
         return abs(wrap_angle(self.heading - other.heading))
+
+
+def pose_rows(poses: object) -> NDArray[np.float64]:
+    """``poses`` as an ``(n, 3)`` float64 array of rows ``[x, y, heading]``.
+
+    Raises:
+        ValueError: it is not such an array.
+    """
+    rows = np.asarray(poses, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != 3:
+        raise ValueError(f"poses must be an (n, 3) array of [x, y, heading], not {rows.shape}")
+    return rows
