@@ -12,7 +12,7 @@ weighted by their number of commands) is a second ``DiGraph``: G of the GT-model
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +20,7 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Candidates, Code, CodeSelection
+from viewatlas.contracts import Candidates, Code, CodeSelection, Command
 
 FORMAT_VERSION = 1
 """The version of the ``to_dict`` layout; model files record it."""
@@ -195,16 +195,21 @@ class Atlas:
         self.view_graph.add_node(vid)
         return vid
 
-    def record_transition(self, source_view: int, target_view: int, commands: int = 1) -> None:
-        """Record in the view graph that ``commands`` commands led from one RV to another.
+    def record_transition(
+        self, source_view: int, target_view: int, commands: Sequence[Command] = ()
+    ) -> None:
+        """Record in the view graph that ``commands`` led the robot from one RV to another.
 
-        The edge keeps the fewest commands seen, as its weight (never a coordinate).
+        The edge keeps the shortest sequence seen: its ``weight`` is the number of commands
+        (at least 1; never a coordinate) and ``commands`` holds them as ``(turn, move)`` pairs.
         """
         if source_view == target_view:
             return
+        weight = max(1, len(commands))
         edge = self.view_graph.get_edge_data(source_view, target_view)
-        if edge is None or commands < edge["weight"]:
-            self.view_graph.add_edge(source_view, target_view, weight=commands)
+        if edge is None or weight < edge["weight"]:
+            trail = tuple((float(c.turn), float(c.move)) for c in commands)
+            self.view_graph.add_edge(source_view, target_view, weight=weight, commands=trail)
 
     def link(self, source: int, source_view: int, target: int, target_view: int) -> bool:
         """Add an exit of ``source`` to ``{target, target_view}`` and the matching entrance of
@@ -340,7 +345,8 @@ class Atlas:
             ],
             "links": sorted(list(link) for link in self.links()),
             "view_graph": sorted(
-                [u, v, int(d["weight"])] for u, v, d in self.view_graph.edges(data=True)
+                [u, v, int(d["weight"]), [list(c) for c in d.get("commands", ())]]
+                for u, v, d in self.view_graph.edges(data=True)
             ),
             "view_nodes": sorted(int(v) for v in self.view_graph.nodes),
         }
@@ -385,8 +391,9 @@ class Atlas:
             else:
                 atlas.graph.add_edge(int(source), int(target), pairs={(int(sv), int(tv))})
         atlas.view_graph.add_nodes_from(int(v) for v in data["view_nodes"])
-        for u, v, w in data["view_graph"]:
-            atlas.view_graph.add_edge(int(u), int(v), weight=int(w))
+        for u, v, w, *rest in data["view_graph"]:
+            trail = tuple((float(t), float(m)) for t, m in rest[0]) if rest else ()
+            atlas.view_graph.add_edge(int(u), int(v), weight=int(w), commands=trail)
         atlas._next_id = int(data["next_neighbourhood"])
         return atlas
 

@@ -173,7 +173,7 @@ class Learner:
         self._previous: Code | None = None
         self._previous_view: int | None = None  # the RV id of the previous view, if stored
         self._cv_view: int | None = None  # the RV id of CV, if this step stored it
-        self._crv_since = 0  # the step at which CRV last changed
+        self._trail: list[Command] = []  # the commands executed since CRV was last reached
 
     # -- the flow ---------------------------------------------------------------------
 
@@ -205,6 +205,7 @@ class Learner:
             raise RuntimeError("call start() with the first view before process()")
         self.step += 1
         self._cv_view = None
+        self._trail.append(command)
         code = self.encoder.encode(view)
         heavy = self._heavy_change(code)
         if self.frozen:
@@ -270,11 +271,11 @@ class Learner:
             return "stay"
         if self._previous_view is not None:
             # The previous view is already an RV: the command just executed reaches CV from it.
-            self._move_crv(self._previous_view)
+            self._move_crv(self._previous_view, previous=True)
             return "stay"
         assert self._previous is not None
         vid = self.atlas.add_view(self.cn, self._previous, self.step - 1)
-        self._move_crv(vid)
+        self._move_crv(vid, previous=True)
         self.view_added.emit(ViewAdded(vid, self.cn, self.step - 1))
         return "view-added"
 
@@ -305,7 +306,7 @@ class Learner:
         self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, self.step))
         self.view_added.emit(ViewAdded(vid, nid, self.step))
         self._link(previous_cn, previous_crv, nid, vid)
-        self.atlas.record_transition(previous_crv, vid)
+        self.atlas.record_transition(previous_crv, vid, self._trail)
         self._set_location(nid, vid)
         return "new-neighbourhood"
 
@@ -318,7 +319,7 @@ class Learner:
             found = self._cv_view = self.atlas.add_view(nid, code, self.step)
             self.view_added.emit(ViewAdded(found, nid, self.step))
         if previous_crv is not None:
-            self.atlas.record_transition(previous_crv, found)
+            self.atlas.record_transition(previous_crv, found, self._trail)
         self._set_location(nid, found)
 
     def search_loop_closure(self, code: Code, exclude: int | None) -> int | None:
@@ -351,7 +352,7 @@ class Learner:
         on = self.atlas.views.owner_of(old_view)
         previous_cn, previous_crv = self.cn, self.crv
         self._link(previous_cn, previous_crv, on, old_view)
-        self.atlas.record_transition(previous_crv, old_view)
+        self.atlas.record_transition(previous_crv, old_view, self._trail)
         self.loop_closed.emit(LoopClosed(old_view, on, previous_cn, self.step))
         # The simple surgery: is CN one of ON's entrances under another id?
         self._surgery(previous_cn, previous_crv, on)
@@ -473,15 +474,22 @@ class Learner:
         self.crv = None
         return "lost"
 
-    def _move_crv(self, vid: int) -> None:
-        if self.crv is not None and vid != self.crv and not self.frozen:
-            self.atlas.record_transition(self.crv, vid)
+    def _move_crv(self, vid: int, *, previous: bool = False) -> None:
+        """CRV becomes ``vid``: an RV that reaches CV, or (``previous``) the previous view's RV,
+        one command behind CV. The view graph records the commands from the old CRV to it."""
+        if vid == self.crv:
+            return
+        trail = self._trail[:-1] if previous else self._trail
+        if self.crv is not None and not self.frozen:
+            self.atlas.record_transition(self.crv, vid, trail)
+        self._trail = self._trail[-1:] if previous else []
         self.crv = vid
 
     def _set_location(self, nid: int, vid: int) -> None:
         """The robot is in neighbourhood ``nid`` at RV ``vid``, having just entered it."""
         self.cn, self.crv = nid, vid
         self._entry_view = vid
+        self._trail = []
 
     def _finish(self, outcome: str, heavy: bool) -> StepOutcome:
         if self.options.check_invariants:
@@ -521,6 +529,7 @@ class Learner:
             "crv": self.crv,
             "entry_view": self._entry_view,
             "previous_view": self._previous_view,
+            "trail": [[c.turn, c.move] for c in self._trail],
             "previous": None
             if previous is None
             else {
@@ -546,6 +555,7 @@ class Learner:
         self._entry_view = None if state["entry_view"] is None else int(state["entry_view"])
         pv = state["previous_view"]
         self._previous_view = None if pv is None else int(pv)
+        self._trail = [Command(float(t), float(m)) for t, m in state.get("trail", [])]
         p = state["previous"]
         self._previous = (
             None
