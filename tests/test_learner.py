@@ -116,7 +116,10 @@ def test_no_heavy_change_keeps_one_neighbourhood_and_adds_the_previous_view() ->
     assert len(learner.atlas) == 1 and n.views == [0, 1]
     assert [learner.atlas.views.step_of(v) for v in n.views] == [0, 3]
     assert learner.crv == 1
-    assert learner.atlas.view_graph.has_edge(0, 1)
+    # The edge keeps the three commands that led from RV 0 (step 0) to RV 1 (step 3).
+    edge = learner.atlas.view_graph.edges[0, 1]
+    assert edge["weight"] == 3
+    assert edge["commands"] == ((STEP.turn, STEP.move),) * 3
 
 
 def test_a_heavy_change_introduces_a_linked_neighbourhood() -> None:
@@ -194,6 +197,24 @@ def test_frozen_atlas_localises_without_changing_the_model() -> None:
     # a place never seen: lost, and the model is still unchanged
     assert learner.process(STEP, view(7, 0.0)).outcome == "lost"
     assert learner.crv is None and len(learner.atlas.views) == views
+
+
+def test_relocalise_searches_the_whole_atlas() -> None:
+    learner = make_learner()
+    lap = corridor(0, 3) + corridor(1, 3) + corridor(2, 3)
+    drive(learner, lap + lap)
+    with pytest.raises(RuntimeError, match="frozen"):
+        learner.relocalise(view(1, 1.0))
+    learner.frozen = True
+    views = len(learner.atlas.views)
+    outcome = learner.relocalise(view(1, 1.0))  # carried to the middle of place 1
+    assert outcome.neighbourhood is not None and outcome.view is not None
+    assert learner.atlas.code(outcome.view).symbols == "BBB"
+    assert learner.code is not None and learner.code.symbols == "BBB"
+    # tracking goes on from there
+    assert learner.process(STEP, view(1, 2.0)).outcome != "lost"
+    assert learner.relocalise(view(7, 0.0)).outcome == "lost"
+    assert len(learner.atlas.views) == views
 
 
 def test_state_round_trip_continues_identically() -> None:

@@ -7,14 +7,19 @@ Every subcommand turns a user's mistake into one sentence on standard error and 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from viewatlas import __version__
 from viewatlas.errors import UserError, ViewatlasError
+
+if TYPE_CHECKING:
+    from viewatlas.learning.geography import GTModel
+    from viewatlas.learning.model import Model
 
 
 def _add_config_options(parser: argparse.ArgumentParser) -> None:
@@ -95,6 +100,48 @@ def build_parser() -> argparse.ArgumentParser:
     w = wsub.add_parser("check", help="validate a world file")
     w.add_argument("file", metavar="FILE")
 
+    p = sub.add_parser("atlas", help="describe a model: its neighbourhoods and T's regions")
+    p.add_argument("model", type=Path, metavar="MODEL", help="a model.json or its run folder")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("region", help="name regions of T, or group districts again")
+    rsub = p.add_subparsers(dest="region_command", metavar="ACTION", required=True)
+    r = rsub.add_parser(
+        "name", help="name a region: the neighbourhoods of RVs read at a place, or listed"
+    )
+    r.add_argument("model", type=Path, metavar="MODEL")
+    r.add_argument("--name", metavar="NAME", help="the region's name (not with --file)")
+    where = r.add_mutually_exclusive_group(required=True)
+    where.add_argument(
+        "--at", metavar="X,Y[,R]", help="RVs read within R (default 0.06 L) of (X, Y)"
+    )
+    where.add_argument("--neighbourhoods", metavar="IDS", help="neighbourhood ids, e.g. 3,4,7")
+    where.add_argument(
+        "--file", type=Path, metavar="FILE", help="a TOML file: [regions] NAME = [ids...]"
+    )
+    r = rsub.add_parser("auto", help="group the neighbourhoods into districts again")
+    r.add_argument("model", type=Path, metavar="MODEL")
+    r.add_argument("--resolution", type=float, default=1.0, help="Louvain resolution (> 0)")
+
+    p = sub.add_parser("route", help="the cheapest route between two nodes of T (espp)")
+    p.add_argument("model", type=Path, metavar="MODEL")
+    p.add_argument(
+        "--from", dest="source", required=True, metavar="A", help="v<id>, n<id>, a region or world"
+    )
+    p.add_argument("--to", dest="target", required=True, metavar="B")
+    p.add_argument("--solver", choices=("dp", "baseline"), default="dp")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser(
+        "navigate", help="navigation trials with a model: localise, plan, follow (offscreen)"
+    )
+    _add_config_options(p)
+    p.add_argument("model", type=Path, metavar="MODEL")
+    p.add_argument("--trials", type=int, default=100, metavar="N")
+    p.add_argument("--seed", type=int, metavar="S", help="default: the model's seed")
+    p.add_argument("--out", type=Path, default=Path("runs/navigate"), metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+
     p = sub.add_parser("check-plugin", help="run the conformance kit on a plugin")
     p.add_argument("name", help="a registered name (e.g. range1d, or sensor:range1d)")
     return parser
@@ -134,6 +181,14 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         return _cmd_learn(args, out)
     if args.command == "world":
         return _cmd_world(args, out)
+    if args.command == "atlas":
+        return _cmd_atlas(args, out)
+    if args.command == "region":
+        return _cmd_region(args, out)
+    if args.command == "route":
+        return _cmd_route(args, out)
+    if args.command == "navigate":
+        return _cmd_navigate(args, out)
     if args.command == "check-plugin":
         from viewatlas.testing import run_cli
 
@@ -325,6 +380,184 @@ def _cmd_world(args: argparse.Namespace, out: TextIO) -> int:
         return 0
     world = load_world(args.file)
     out.write(f"{args.file}: valid: {describe_world(world)}\n")
+    return 0
+
+
+def _open_gt_model(path: Path) -> tuple[Model, GTModel]:
+    from viewatlas.learning.geography import gt_model
+    from viewatlas.learning.model import load_model
+
+    model = load_model(path)
+    return model, gt_model(model)
+
+
+def _cmd_atlas(args: argparse.Namespace, out: TextIO) -> int:
+    _, gt = _open_gt_model(args.model)
+    described = gt.describe()
+    if args.json:
+        out.write(json.dumps(described, indent=2) + "\n")
+        return 0
+    out.write(
+        f"{len(gt.atlas.views)} RVs in {len(described['neighbourhoods'])} neighbourhoods, "
+        f"{gt.graph.number_of_edges()} transitions in G\n"
+    )
+    out.write("neighbourhood  RVs  entrances  exits\n")
+    for n in described["neighbourhoods"]:
+        ins = " ".join(f"n{a}/v{b}" for a, b in n["entrances"]) or "-"
+        outs = " ".join(f"n{a}/v{b}" for a, b in n["exits"]) or "-"
+        out.write(f"n{n['id']:<12} {n['views']:>4}  from {ins}  to {outs}\n")
+    out.write("regions of T (under world):\n")
+    for r in described["regions"]:
+        kind = "named" if r["named"] else "district"
+        ids = ", ".join(f"n{i}" for i in r["neighbourhoods"])
+        out.write(f"  {r['name']} ({kind}): {ids}\n")
+    return 0
+
+
+def _save_regions(path: Path, model: Model, gt: GTModel) -> Path:
+    from viewatlas.learning.geography import with_geography
+    from viewatlas.learning.model import MODEL_FILE, save_model
+
+    target = path / MODEL_FILE if path.is_dir() else path
+    return save_model(target, with_geography(model, gt))
+
+
+def _cmd_region(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.learning.geography import Geography
+
+    model, gt = _open_gt_model(args.model)
+    if args.region_command == "auto":
+        if not args.resolution > 0:
+            raise UserError(f"--resolution must be > 0, not {args.resolution}.")
+        regrouped = Geography.automatic(gt.atlas, gt.seed, args.resolution)
+        gt.geography = Geography(regrouped.districts, gt.geography.named)
+        path = _save_regions(args.model, model, gt)
+        out.write(
+            f"grouped {len(gt.atlas)} neighbourhoods into {len(regrouped.districts)} "
+            f"districts; wrote {path}\n"
+        )
+        return 0
+    named = _named_regions(args, model, gt)
+    for name, ids in named.items():
+        region = gt.name_region(name, ids)
+        out.write(f"region {region.name}: {', '.join(f'n{i}' for i in region.neighbourhoods)}\n")
+    path = _save_regions(args.model, model, gt)
+    out.write(f"wrote {path}\n")
+    return 0
+
+
+def _named_regions(args: argparse.Namespace, model: Model, gt: GTModel) -> dict[str, list[int]]:
+    """The regions ``region name`` was asked to name: {name: neighbourhood ids}."""
+    if args.file is not None:
+        if args.name:
+            raise UserError("--name and --file exclude each other: the file names its regions.")
+        return _regions_file(args.file)
+    if not args.name:
+        raise UserError("region name needs --name NAME (or --file FILE).")
+    if args.neighbourhoods is not None:
+        try:
+            ids = [int(t) for t in args.neighbourhoods.replace("n", "").split(",") if t.strip()]
+        except ValueError:
+            raise UserError(
+                f"--neighbourhoods {args.neighbourhoods!r} must be ids such as 3,4,7."
+            ) from None
+        return {args.name: ids}
+    from viewatlas.sim.supervisor import model_world, neighbourhoods_at, rv_poses
+
+    world = model_world(model)
+    parts = args.at.split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise UserError(f"--at {args.at!r} must be X,Y or X,Y,R (numbers, R > 0).")
+    radius = values[2] if len(values) == 3 else 0.06 * world.size
+    if radius <= 0:
+        raise UserError(f"--at radius must be > 0, not {radius:g}.")
+    poses = rv_poses(model, gt.atlas, world)
+    ids = neighbourhoods_at(gt.atlas, poses, values[0], values[1], radius)
+    if not ids:
+        raise UserError(
+            f"no RV was read within {radius:g} of ({values[0]:g}, {values[1]:g}) in world "
+            f"{world.name!r}: give a larger radius or another place."
+        )
+    return {args.name: ids}
+
+
+def _regions_file(path: Path) -> dict[str, list[int]]:
+    import tomllib
+
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(f"regions file {path} does not exist.") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"regions file {path} cannot be read: {exc}.") from None
+    table = data.get("regions")
+    if not isinstance(table, dict) or not table:
+        raise UserError(f"regions file {path} needs a [regions] table of NAME = [ids].")
+    regions: dict[str, list[int]] = {}
+    for name, ids in table.items():
+        if not isinstance(ids, list) or not all(
+            isinstance(i, int) and not isinstance(i, bool) for i in ids
+        ):
+            raise UserError(
+                f"regions file {path}: regions.{name} must be a list of neighbourhood ids."
+            )
+        regions[name] = ids
+    return regions
+
+
+def _cmd_route(args: argparse.Namespace, out: TextIO) -> int:
+    _, gt = _open_gt_model(args.model)
+    answer = gt.route(args.source, args.target, args.solver)
+    if args.json:
+        data = (
+            {"cost": None, "neighbourhoods": [], "views": [], "commands": [], "route": False}
+            if answer is None
+            else {**answer.to_dict(), "route": True}
+        )
+        out.write(json.dumps(data, indent=2) + "\n")
+        return 0
+    if answer is None:
+        out.write(f"no route from {args.source} to {args.target}: G has no path between them\n")
+        return 0
+    out.write(f"cost {answer.cost:g} commands from {args.source} to {args.target}\n")
+    out.write("neighbourhoods: " + " -> ".join(f"n{n}" for n in answer.neighbourhoods) + "\n")
+    out.write("RVs: " + " -> ".join(f"v{v}" for v in answer.views) + "\n")
+    for (u, v), edge in zip(
+        zip(answer.views, answer.views[1:], strict=False), answer.commands, strict=True
+    ):
+        shown = ", ".join(f"turn {math.degrees(t):+.2f} deg move {m:.3f}" for t, m in edge)
+        out.write(f"  v{u} -> v{v}: {shown or 'no command recorded'}\n")
+    return 0
+
+
+def _cmd_navigate(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.config import load_config
+    from viewatlas.sim.navigation import NavigationRun
+
+    table = load_config(args.config, args.overrides).data["navigation"]
+    run = NavigationRun(
+        args.model,
+        args.out,
+        trials=args.trials,
+        seed=args.seed,
+        navigation=table,
+        progress=not args.quiet,
+        command=["viewatlas", *args.argv],
+    )
+    written = run.run()
+    if not args.quiet:
+        report = run.report()
+        out.write(
+            f"{report['successes']} of {report['trials']} trials reached the goal (success rate "
+            f"{report['success_rate']:.2f}, SPL {report['spl']:.2f}, {report['mean_steps']:.1f} "
+            "steps a trial)\n"
+        )
+        for path in written:
+            out.write(f"wrote {path}\n")
     return 0
 
 

@@ -143,6 +143,9 @@ class Atlas:
         self.neighbourhoods: dict[int, Neighbourhood] = {}
         self.graph: nx.DiGraph = nx.DiGraph()
         self.view_graph: nx.DiGraph = nx.DiGraph()
+        self.revision = 0
+        """Counts the changes to ATLAS and the view graph (what is built on them can tell
+        whether it is stale)."""
         self._next_id = 0
 
     # -- queries ----------------------------------------------------------------------
@@ -186,6 +189,7 @@ class Atlas:
         self.neighbourhoods[nid] = Neighbourhood(nid, [vid])
         self.graph.add_node(nid)
         self.view_graph.add_node(vid)
+        self.revision += 1
         return nid, vid
 
     def add_view(self, nid: int, code: Code, step: int) -> int:
@@ -193,6 +197,7 @@ class Atlas:
         vid = self.views.add(code, step, nid)
         self.neighbourhoods[nid].views.append(vid)
         self.view_graph.add_node(vid)
+        self.revision += 1
         return vid
 
     def record_transition(
@@ -210,6 +215,7 @@ class Atlas:
         if edge is None or weight < edge["weight"]:
             trail = tuple((float(c.turn), float(c.move)) for c in commands)
             self.view_graph.add_edge(source_view, target_view, weight=weight, commands=trail)
+            self.revision += 1
 
     def link(self, source: int, source_view: int, target: int, target_view: int) -> bool:
         """Add an exit of ``source`` to ``{target, target_view}`` and the matching entrance of
@@ -228,6 +234,7 @@ class Atlas:
             self.graph.edges[source, target]["pairs"].add((source_view, target_view))
         else:
             self.graph.add_edge(source, target, pairs={(source_view, target_view)})
+        self.revision += 1
         return True
 
     def merge(self, kept: int, removed: int) -> None:
@@ -260,6 +267,7 @@ class Atlas:
             else:
                 self.graph.add_edge(source, target, pairs={(sv, tv)})
         self.graph.remove_edges_from([(kept, kept)])
+        self.revision += 1
 
     # -- invariants -------------------------------------------------------------------
 

@@ -217,6 +217,44 @@ class Learner:
         self._previous, self._previous_view = code, self._cv_view
         return self._finish(outcome, heavy)
 
+    @property
+    def code(self) -> Code | None:
+        """The code of the last view processed (CV), or ``None`` before the first."""
+        return self._previous
+
+    def relocalise(
+        self,
+        view: View,
+        filters: Sequence[LoopFilter] | None = None,
+        min_matches: int | None = None,
+    ) -> StepOutcome:
+        """Localise a view that does not follow the flow (the robot was carried elsewhere):
+        search the whole atlas for the RV that reaches it, as for a loop closure, without
+        changing the model. The next :meth:`process` continues from here.
+
+        Args:
+            view: the view to localise.
+            filters: the loop filters of the search (default: the learner's own).
+            min_matches: the singular points TR must match (default:
+                ``options.closure_min_matches``).
+
+        Raises:
+            RuntimeError: the learner is not frozen, or has no atlas yet.
+        """
+        if not self.frozen or not self.started:
+            raise RuntimeError("relocalise() needs a frozen learner with an atlas")
+        self.step += 1
+        code = self.encoder.encode(view)
+        found = self.search_loop_closure(code, None, filters, min_matches)
+        if found is None:
+            self.crv = None
+            outcome = "lost"
+        else:
+            self._set_location(self.atlas.views.owner_of(found), found)
+            outcome = "loop-closed"
+        self._previous, self._previous_view, self._trail = code, None, []
+        return self._finish(outcome, False)
+
     # -- the tests --------------------------------------------------------------------
 
     def _heavy_change(self, code: Code) -> bool:
@@ -322,11 +360,19 @@ class Learner:
             self.atlas.record_transition(previous_crv, found, self._trail)
         self._set_location(nid, found)
 
-    def search_loop_closure(self, code: Code, exclude: int | None) -> int | None:
-        """An old RV, outside neighbourhood ``exclude``, that closes a loop with CV."""
+    def search_loop_closure(
+        self,
+        code: Code,
+        exclude: int | None,
+        filters: Sequence[LoopFilter] | None = None,
+        min_matches: int | None = None,
+    ) -> int | None:
+        """An old RV, outside neighbourhood ``exclude``, that closes a loop with CV, kept by
+        ``filters`` (default: the learner's loop filters) and matched by TR on at least
+        ``min_matches`` singular points (default: ``options.closure_min_matches``)."""
         owner = self.atlas.views.owner
         candidates = self.atlas.views.candidates(owner != (-1 if exclude is None else exclude))
-        for loop_filter in self.filters:
+        for loop_filter in self.filters if filters is None else filters:
             if not len(candidates):
                 return None
             candidates = candidates.take(loop_filter.select(code, self.step, candidates))
@@ -343,7 +389,9 @@ class Learner:
                 break
             vid = int(candidates.ids[position])
             answer = self.memory.reachable(self.atlas.code(vid), code)
-            if answer.reachable and answer.matched >= self.options.closure_min_matches:
+            if answer.reachable and answer.matched >= (
+                self.options.closure_min_matches if min_matches is None else min_matches
+            ):
                 return vid
         return None
 

@@ -18,12 +18,13 @@ Example:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib as mpl
 import networkx as nx
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
@@ -93,6 +94,45 @@ def beam_ends(pose: Pose, view: View) -> tuple[NDArray[np.float64], NDArray[np.f
     return ends[returned], ends[~returned]
 
 
+def _draw_world(ax: Axes, world: World, *, routes: bool) -> None:
+    """The walls, the obstacles (filled in distinct colours) and, if ``routes``, the routes."""
+    size = float(world.size)
+    ax.add_patch(
+        Rectangle((0.0, 0.0), size, size, fill=False, edgecolor=WALL_COLOUR, linewidth=2.0)
+    )
+    colours = obstacle_colours(len(world.obstacles))
+    for i, polygon in enumerate(world.obstacles):
+        ax.add_patch(
+            Polygon(
+                polygon,
+                closed=True,
+                facecolor=colours[i],
+                edgecolor=WALL_COLOUR,
+                linewidth=1.0,
+                alpha=0.85,
+            )
+        )
+    if routes:
+        for route in world.routes:
+            points = np.asarray(route.points, dtype=np.float64).reshape(-1, 2)
+            path = np.vstack([points, points[:1]]) if route.closed else points
+            ax.plot(
+                path[:, 0],
+                path[:, 1],
+                "--",
+                color=ROUTE_COLOUR,
+                linewidth=1.0,
+                label=f"route {route.name}",
+            )
+            ax.plot(points[:, 0], points[:, 1], "o", color=ROUTE_COLOUR, markersize=4.0)
+    margin = 0.02 * size
+    ax.set_xlim(-margin, size + margin)
+    ax.set_ylim(-margin, size + margin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (world units)")
+    ax.set_ylabel("y (world units)")
+
+
 def supervisor_figure(
     world: World,
     pose: Pose,
@@ -134,34 +174,7 @@ def supervisor_figure(
     size = float(world.size)
     fig, _ = _new_figure((6.0, 6.0), dpi)
     ax = fig.add_subplot()
-    ax.add_patch(
-        Rectangle((0.0, 0.0), size, size, fill=False, edgecolor=WALL_COLOUR, linewidth=2.0)
-    )
-    colours = obstacle_colours(len(world.obstacles))
-    for i, polygon in enumerate(world.obstacles):
-        ax.add_patch(
-            Polygon(
-                polygon,
-                closed=True,
-                facecolor=colours[i],
-                edgecolor=WALL_COLOUR,
-                linewidth=1.0,
-                alpha=0.85,
-            )
-        )
-    if routes:
-        for route in world.routes:
-            points = np.asarray(route.points, dtype=np.float64).reshape(-1, 2)
-            path = np.vstack([points, points[:1]]) if route.closed else points
-            ax.plot(
-                path[:, 0],
-                path[:, 1],
-                "--",
-                color=ROUTE_COLOUR,
-                linewidth=1.0,
-                label=f"route {route.name}",
-            )
-            ax.plot(points[:, 0], points[:, 1], "o", color=ROUTE_COLOUR, markersize=4.0)
+    _draw_world(ax, world, routes=routes)
     if trajectory is not None:
         track = np.asarray(trajectory, dtype=np.float64)
         if track.ndim != 2 or track.shape[1] not in (2, 3):
@@ -242,17 +255,36 @@ def supervisor_figure(
             zorder=5,
         )
     )
-    margin = 0.02 * size
-    ax.set_xlim(-margin, size + margin)
-    ax.set_ylim(-margin, size + margin)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (world units)")
-    ax.set_ylabel("y (world units)")
     ax.set_title(
         f"{world.name}: robot at ({pose.x:.1f}, {pose.y:.1f}), heading {pose.heading_deg:.1f}°"
     )
     if (routes and world.routes) or trajectory is not None:
         ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
+    return fig
+
+
+def routes_figure(
+    world: World,
+    paths: Sequence[NDArray[np.float64]],
+    goals: Sequence[NDArray[np.float64]],
+    successes: Sequence[bool],
+    *,
+    title: str = "",
+    dpi: float = 100.0,
+) -> Figure:
+    """Navigation trials over the world: each driven path (green when the trial succeeded,
+    red when not) from its start (a circle) to its goal RVs' true poses (crosses)."""
+    fig, _ = _new_figure((6.0, 6.0), dpi)
+    ax = fig.add_subplot()
+    _draw_world(ax, world, routes=False)
+    for path, goal, ok in zip(paths, goals, successes, strict=True):
+        colour = "#2ca02c" if ok else "#d62728"
+        track = np.asarray(path, dtype=np.float64).reshape(-1, 3)
+        ax.plot(track[:, 0], track[:, 1], "-", color=colour, linewidth=1.0, alpha=0.8)
+        ax.plot(track[:1, 0], track[:1, 1], "o", color=colour, markersize=4.0)
+        g = np.asarray(goal, dtype=np.float64).reshape(-1, 3)
+        ax.plot(g[:, 0], g[:, 1], "x", color=colour, markersize=5.0)
+    ax.set_title(title or f"{world.name}: {len(paths)} navigation trials")
     return fig
 
 
