@@ -252,3 +252,48 @@ def test_navigate_reaches_goals_and_reports(
 def test_navigate_rejects_bad_trials(learnt: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status, _, err = run(["navigate", str(learnt), "--trials", "0", "--quiet"], capsys)
     assert status == 2 and "--trials must be a positive number" in err
+
+
+def test_learn_saves_t_and_resume_keeps_named_regions(
+    learnt: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    saved = load_model(learnt).extra["geography"]
+    assert saved["districts"] and saved["named"] == []
+    run_dir = tmp_path / "run"
+    shutil.copytree(learnt, run_dir)
+    status, _, _ = run(
+        ["region", "name", str(run_dir), "--name", "hall", "--neighbourhoods", "1,2"], capsys
+    )
+    assert status == 0
+    status, _, _ = run(["learn", "--resume", str(run_dir), "--laps", "4", "--quiet"], capsys)
+    assert status == 0
+    hall = gt_model(load_model(run_dir)).geography.region("hall")
+    assert hall is not None and hall.neighbourhoods == (1, 2)
+
+
+def test_route_by_transitions_counts_edges(model: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = run(
+        ["route", str(model), "--from", "v5", "--to", "n3", "--json", "--weight", "transitions"],
+        capsys,
+    )
+    assert status == 0
+    answer = json.loads(out)
+    assert answer["cost"] == len(answer["views"]) - 1
+
+
+@pytest.mark.parametrize("empty", ["no-views", "zero-bytes"])
+def test_an_empty_model_is_a_user_error(
+    model: Path, capsys: pytest.CaptureFixture[str], empty: str
+) -> None:
+    if empty == "zero-bytes":
+        model.write_text("")
+    else:
+        data = json.loads(model.read_text())
+        data["learner"]["atlas"].update(
+            views=[], neighbourhoods=[], links=[], view_graph=[], view_nodes=[]
+        )
+        model.write_text(json.dumps(data))
+    for command in (["atlas", str(model)], ["route", str(model), "--from", "v0", "--to", "v1"]):
+        status, _, err = run(command, capsys)
+        assert status == 2 and err.count("\n") == 1 and "Traceback" not in err
+        assert ("empty" in err) if empty == "no-views" else ("corrupt or truncated" in err)

@@ -130,6 +130,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--to", dest="target", required=True, metavar="B")
     p.add_argument("--solver", choices=("dp", "baseline"), default="dp")
+    p.add_argument(
+        "--weight",
+        choices=("commands", "transitions"),
+        default="commands",
+        help="what an edge of G costs: its commands (default) or 1 a transition",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = sub.add_parser(
@@ -383,12 +389,12 @@ def _cmd_world(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-def _open_gt_model(path: Path) -> tuple[Model, GTModel]:
+def _open_gt_model(path: Path, weight: str = "commands") -> tuple[Model, GTModel]:
     from viewatlas.learning.geography import gt_model
     from viewatlas.learning.model import load_model
 
     model = load_model(path)
-    return model, gt_model(model)
+    return model, gt_model(model, weight=weight)
 
 
 def _cmd_atlas(args: argparse.Namespace, out: TextIO) -> int:
@@ -510,7 +516,7 @@ def _regions_file(path: Path) -> dict[str, list[int]]:
 
 
 def _cmd_route(args: argparse.Namespace, out: TextIO) -> int:
-    _, gt = _open_gt_model(args.model)
+    _, gt = _open_gt_model(args.model, args.weight)
     answer = gt.route(args.source, args.target, args.solver)
     if args.json:
         data = (
@@ -523,7 +529,8 @@ def _cmd_route(args: argparse.Namespace, out: TextIO) -> int:
     if answer is None:
         out.write(f"no route from {args.source} to {args.target}: G has no path between them\n")
         return 0
-    out.write(f"cost {answer.cost:g} commands from {args.source} to {args.target}\n")
+    unit = "commands" if args.weight == "commands" else "transitions"
+    out.write(f"cost {answer.cost:g} {unit} from {args.source} to {args.target}\n")
     out.write("neighbourhoods: " + " -> ".join(f"n{n}" for n in answer.neighbourhoods) + "\n")
     out.write("RVs: " + " -> ".join(f"v{v}" for v in answer.views) + "\n")
     for (u, v), edge in zip(

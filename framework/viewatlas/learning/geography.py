@@ -42,6 +42,10 @@ neighbourhood id."""
 GEOGRAPHY_KEY = "geography"
 """The key of T's regions in the model file's ``extra`` table."""
 
+WEIGHTS = {"commands": "weight", "transitions": "transitions"}
+"""What an edge of G costs in espp: its number of commands (the default), or 1 per
+transition; never a coordinate. Maps each choice to the edge attribute that holds it."""
+
 GEOGRAPHY_VERSION = 1
 """The version of :meth:`Geography.to_dict`'s layout (kept in the model's ``extra``)."""
 
@@ -265,16 +269,36 @@ class GTModel:
         atlas: the learned atlas (G is its view graph).
         geography: T's regions; by default districts grouped automatically.
         seed: the seed of the automatic grouping.
+        weight: what an edge costs, a key of :data:`WEIGHTS`.
+
+    Raises:
+        GeographyError: the atlas is empty, or ``weight`` is unknown.
     """
 
-    def __init__(self, atlas: Atlas, geography: Geography | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        atlas: Atlas,
+        geography: Geography | None = None,
+        seed: int = 0,
+        weight: str = "commands",
+    ) -> None:
         if not len(atlas.views):
             raise GeographyError("the atlas is empty: it has no reference view.")
+        if weight not in WEIGHTS:
+            raise GeographyError(
+                f"unknown edge weight {weight!r}: use {' or '.join(sorted(WEIGHTS))}."
+            )
         self.atlas = atlas
         self.seed = seed
+        self.weight = WEIGHTS[weight]
+        self._mark_transitions()
         self.geography = (geography or Geography.automatic(atlas, seed)).fitted(atlas, seed)
-        self._tables = BorderTables(atlas.view_graph, self._partition())
+        self._tables = BorderTables(atlas.view_graph, self._partition(), self.weight)
         self._revision = atlas.revision
+
+    def _mark_transitions(self) -> None:
+        if self.weight == WEIGHTS["transitions"]:
+            nx.set_edge_attributes(self.atlas.view_graph, 1, self.weight)
 
     @property
     def graph(self) -> nx.DiGraph:
@@ -298,6 +322,7 @@ class GTModel:
             return 0
         self.geography = self.geography.fitted(self.atlas, self.seed)
         self._revision = self.atlas.revision
+        self._mark_transitions()
         return self._tables.update(self.atlas.view_graph, self._partition())
 
     def name_region(self, name: str, neighbourhoods: Iterable[int]) -> Region:
@@ -372,7 +397,7 @@ class GTModel:
         if solver == "dp":
             found = self._tables.route(sources, targets)
         elif solver == "baseline":
-            found = espp_baseline(self.graph, sources, targets)
+            found = espp_baseline(self.graph, sources, targets, self.weight)
         else:
             raise GeographyError(f"unknown espp solver {solver!r}: use dp or baseline.")
         return None if found is None else self._answer(found)
@@ -411,7 +436,7 @@ class GTModel:
         }
 
 
-def gt_model(model: Model, atlas: Atlas | None = None) -> GTModel:
+def gt_model(model: Model, atlas: Atlas | None = None, weight: str = "commands") -> GTModel:
     """The GT-model of a model file: its atlas (or ``atlas``, already read from it), and the
     regions saved with it (districts are grouped with the model's seed when it has none).
 
@@ -432,7 +457,7 @@ def gt_model(model: Model, atlas: Atlas | None = None) -> GTModel:
             geography = Geography.from_dict(saved)
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"the model's regions are corrupt: {exc}.") from None
-    return GTModel(atlas, geography, seed)
+    return GTModel(atlas, geography, seed, weight)
 
 
 def with_geography(model: Model, gt: GTModel) -> Model:

@@ -34,6 +34,7 @@ from viewatlas.contracts import (
 )
 from viewatlas.errors import ConfigError
 from viewatlas.host import PluginHost
+from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
@@ -310,9 +311,23 @@ class LearnRun:
                 "evaluation": self.truth.state(),
                 "memory": self.memory_figures,
             },
-            extra={},
+            extra={GEOGRAPHY_KEY: self.geography().to_dict()},
         )
         return save_model(self.out_dir / MODEL_FILE, model)
+
+    def geography(self) -> Geography:
+        """T's regions for the model: the districts grouped anew, and the regions named in
+        the model this run resumed (those whose neighbourhoods still exist)."""
+        atlas, seed = self.learner.atlas, self.config.seed
+        grouped = Geography.automatic(atlas, seed)
+        saved = self.model.extra.get(GEOGRAPHY_KEY) if self.model is not None else None
+        if saved is None:
+            return grouped
+        try:
+            named = Geography.from_dict(saved).named
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"the model to resume has corrupt regions: {exc}.") from None
+        return Geography(grouped.districts, named).fitted(atlas, seed)
 
     def report(self) -> dict[str, Any]:
         """The ground-truth report (``report.json``)."""
