@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -148,6 +149,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("runs/navigate"), metavar="DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
 
+    p = sub.add_parser(
+        "replay", help="learn an atlas from a recorded laser log (CARMEN, ROS bag) and judge it"
+    )
+    p.add_argument("log", type=Path, metavar="LOG", help="a CARMEN log (.log, .gz) or a bag")
+    p.add_argument(
+        "--format",
+        choices=("carmen", "rosbag"),
+        help="default: rosbag for .bag files and bag folders, else replay.use",
+    )
+    p.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="KIND=TOPIC",
+        help="rosbag topics: scan=/scan, odom=/odom, reference=/ground_truth",
+    )
+    _add_config_options(p)
+    p.add_argument("--skip-bad", action="store_true", help="skip malformed lines or messages")
+    p.add_argument("--out", type=Path, default=Path("runs/replay"), metavar="DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+
     p = sub.add_parser("check-plugin", help="run the conformance kit on a plugin")
     p.add_argument("name", help="a registered name (e.g. range1d, or sensor:range1d)")
     return parser
@@ -174,6 +196,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("viewatlas: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of the output went away (`viewatlas route ... | head`): stop quietly.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
@@ -195,6 +222,8 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         return _cmd_route(args, out)
     if args.command == "navigate":
         return _cmd_navigate(args, out)
+    if args.command == "replay":
+        return _cmd_replay(args, out)
     if args.command == "check-plugin":
         from viewatlas.testing import run_cli
 
@@ -562,6 +591,50 @@ def _cmd_navigate(args: argparse.Namespace, out: TextIO) -> int:
             f"{report['successes']} of {report['trials']} trials reached the goal (success rate "
             f"{report['success_rate']:.2f}, SPL {report['spl']:.2f}, {report['mean_steps']:.1f} "
             "steps a trial)\n"
+        )
+        for path in written:
+            out.write(f"wrote {path}\n")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.config import load_config
+    from viewatlas.sim.replay_run import NAMED_CONFIG, ReplayRun
+
+    log: Path = args.log
+    if not log.exists():
+        raise UserError(f"log {log} does not exist.")
+    values: dict[str, object] = {}
+    fmt = args.format
+    if fmt is None and (log.is_dir() or log.suffix == ".bag"):
+        fmt = "rosbag"
+    if fmt is not None:
+        values["replay.use"] = fmt
+    for item in args.topic:
+        kind, sep, topic = item.partition("=")
+        if not sep or kind not in ("scan", "odom", "reference") or not topic:
+            raise UserError(f"--topic {item!r} must be scan=TOPIC, odom=TOPIC or reference=TOPIC.")
+        values[f"replay.{kind}_topic"] = topic
+    config = load_config(args.config, args.overrides, named=NAMED_CONFIG)
+    if values:
+        config = config.with_values(values, "the command line")
+    run = ReplayRun(
+        config,
+        log,
+        args.out,
+        skip_bad=args.skip_bad,
+        progress=not args.quiet,
+        command=["viewatlas", *args.argv],
+    )
+    written = run.run()
+    if not args.quiet:
+        report = run.report()
+        skipped = f", {report['skipped']} malformed skipped" if args.skip_bad else ""
+        out.write(
+            f"replayed {report['scans']} scans{skipped}: {report['views']} views in "
+            f"{report['neighbourhoods_active']} neighbourhoods; loop closures "
+            f"{report['loop_closures']} (precision {report['loop_closure_precision']}), "
+            f"revisit recall {report['revisit_recall']} of {report['revisits']} revisits\n"
         )
         for path in written:
             out.write(f"wrote {path}\n")

@@ -98,14 +98,42 @@ class Config:
         return tomli_w.dumps(self.data)
 
 
-def load_config(path: Path | str | None = None, overrides: Sequence[str] = ()) -> Config:
-    """Load the default config, then the file at ``path``, then each ``KEY=VALUE`` override.
+def named_config_text(name: str) -> str:
+    """The text of the named configuration ``name`` shipped in the package
+    (``viewatlas/defaults/<name>.toml``).
+
+    Raises:
+        ConfigError: the package ships no such configuration.
+    """
+    folder = resources.files("viewatlas").joinpath("defaults")
+    names = sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".toml"))
+    if name == "default" or name not in names:
+        raise ConfigError(
+            f"there is no named config {name!r}; the package ships: "
+            f"{', '.join(n for n in names if n != 'default')}."
+        )
+    return folder.joinpath(f"{name}.toml").read_text("utf-8")
+
+
+def load_config(
+    path: Path | str | None = None, overrides: Sequence[str] = (), named: str | None = None
+) -> Config:
+    """Load the default config, then the named config ``named`` shipped in the package, then
+    the file at ``path``, then each ``KEY=VALUE`` override.
 
     Raises:
         ConfigError: an unreadable or malformed file, an unknown key, a value of the wrong type.
     """
     data = tomllib.loads(default_text())
     sources: dict[str, str] = {}
+    if named is not None:
+        _merge(
+            data,
+            tomllib.loads(named_config_text(named)),
+            f"named config {named}",
+            sources,
+            prefix="",
+        )
     if path is not None:
         path = Path(path)
         user = _read_toml(path)

@@ -32,3 +32,7 @@ class PluginError(UserError):
 
 class CommandError(UserError):
     """A robot command is outside the limits, or a command script is malformed."""
+
+
+class LogError(UserError):
+    """A recorded log (CARMEN, ROS bag) is missing, unreadable or malformed."""

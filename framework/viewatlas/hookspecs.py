@@ -121,6 +121,20 @@ def viewatlas_register_observers(registry: Registry) -> None:
     """
 
 
+@hookspec
+def viewatlas_register_replay(registry: Registry) -> None:
+    """Register replay sources: readers of recorded 2D laser logs (CARMEN, ROS bags).
+
+    A factory is called as ``factory(options, context)`` with a
+    :class:`viewatlas.sim.contracts.ReplayContext` and must return an object satisfying
+    :class:`viewatlas.sim.contracts.ReplaySource`: its ``scans()`` yields
+    :class:`viewatlas.sim.contracts.Scan` records in log order.
+
+    Args:
+        registry: the replay registry.
+    """
+
+
 REGISTRATION_HOOKS: dict[str, str] = {
     "sensor": "viewatlas_register_sensor",
     "view_encoder": "viewatlas_register_view_encoder",
@@ -128,5 +142,6 @@ REGISTRATION_HOOKS: dict[str, str] = {
     "inverse_memory": "viewatlas_register_inverse_memory",
     "loop_filters": "viewatlas_register_loop_filters",
     "observers": "viewatlas_register_observers",
+    "replay": "viewatlas_register_replay",
 }
 """The registration hook of each slot."""

@@ -34,6 +34,7 @@ PROTOCOLS: dict[str, type] = {
     "inverse_memory": contracts.InverseMemory,
     "loop_filters": contracts.LoopFilter,
     "observers": sim_contracts.Observer,
+    "replay": sim_contracts.ReplaySource,
 }
 """The Protocol every component of a slot must satisfy."""
 

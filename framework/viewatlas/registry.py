@@ -23,6 +23,7 @@ SLOTS: tuple[str, ...] = (
     "inverse_memory",
     "loop_filters",
     "observers",
+    "replay",
 )
 """Every component slot, in the order of a step's data flow."""
 

@@ -6,6 +6,7 @@ learning-side contracts are in :mod:`viewatlas.contracts`.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -94,4 +95,66 @@ class Observer(Protocol):
 
     def close(self, out_dir: Path) -> list[Path]:
         """Write this observer's files into ``out_dir`` and return their paths."""
+        ...
+
+
+# -- replay: recorded logs ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Scan:
+    """One scan of a recorded log, with what the log says about it.
+
+    Attributes:
+        index: the scan's position in the log, from 0.
+        where: where it is in the file, for messages (``"line 123"``, ``"message 45"``).
+        view: the view: ranges with no-return beams as ``inf``, bearings relative to the
+            heading, no compass.
+        odometry: the raw odometry increment since the previous scan, ``(dx, dy, dtheta)`` in
+            the previous scan's frame (metres, radians); zeros for the first scan.
+        reference: the reference pose (SLAM-corrected, or a ground-truth topic); the
+            evaluator's only, never the learner's. ``None`` when the log has none.
+        timestamp: the scan's time stamp, seconds.
+    """
+
+    index: int
+    where: str
+    view: View
+    odometry: tuple[float, float, float]
+    reference: Pose | None
+    timestamp: float
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayContext:
+    """What a replay source's factory gets besides its options.
+
+    Attributes:
+        path: the log file (or bag directory) to read.
+        skip_bad: skip malformed lines or messages (and count them) instead of stopping.
+    """
+
+    path: Path
+    skip_bad: bool = False
+
+
+@runtime_checkable
+class ReplaySource(Protocol):
+    """Slot ``replay``: the sensor of recorded data, a log read scan by scan.
+
+    Replay sources take a log instead of a pose, so they have their own slot beside
+    ``sensor``. A source reads the file given in its :class:`ReplayContext`. A malformed line
+    or message raises :class:`viewatlas.errors.UserError` naming the file, where in it, and
+    what is wrong, unless ``skip_bad`` is set: then it is skipped and counted in
+    :attr:`skipped`. Readings that are NaN, negative or at or beyond the max range are no
+    returns (``inf``).
+    """
+
+    @property
+    def skipped(self) -> int:
+        """How many malformed lines or messages were skipped so far."""
+        ...
+
+    def scans(self) -> Iterator[Scan]:
+        """The scans in the order they were recorded."""
         ...

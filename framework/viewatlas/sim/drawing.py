@@ -288,6 +288,71 @@ def routes_figure(
     return fig
 
 
+def trajectory_figure(
+    trajectory: ArrayLike,
+    *,
+    reference_views: ArrayLike | None = None,
+    neighbourhoods: ArrayLike | None = None,
+    links: ArrayLike | None = None,
+    title: str = "",
+    dpi: float = 100.0,
+) -> Figure:
+    """A recorded log's reference trajectory with the RVs coloured by neighbourhood.
+
+    Args:
+        trajectory: the reference poses, ``(n, 3)`` rows ``x, y, heading`` (metres).
+        reference_views: the reference poses of the RVs, ``(m, 3)``, drawn as small arrows.
+        neighbourhoods: the neighbourhood of each RV, coloured as in :func:`supervisor_figure`.
+        links: the links, ``(k, 4)`` rows ``x0, y0, x1, y1`` from the exit's RV to the
+            entrance's RV.
+        title: the title.
+        dpi: the figure's resolution, dots per inch.
+    """
+    track = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
+    fig, _ = _new_figure((7.0, 7.0), dpi)
+    ax = fig.add_subplot()
+    ax.plot(track[:, 0], track[:, 1], "-", color="#9a9a9a", linewidth=0.7, label="reference")
+    span = float(np.nanmax(np.ptp(track[:, :2], axis=0))) if len(track) else 1.0
+    if links is not None:
+        segments = np.asarray(links, dtype=np.float64).reshape(-1, 4)
+        ax.add_collection(
+            LineCollection(
+                [((a, b), (c, d)) for a, b, c, d in segments],
+                colors="#000000",
+                linewidths=0.6,
+                linestyles=":",
+                zorder=4,
+            )
+        )
+    if reference_views is not None:
+        rv = np.asarray(reference_views, dtype=np.float64).reshape(-1, 3)
+        groups = (
+            np.zeros(len(rv), dtype=np.int64)
+            if neighbourhoods is None
+            else np.asarray(neighbourhoods, dtype=np.int64)
+        )
+        arrow = 0.012 * span
+        colours = group_colours(groups)
+        ax.quiver(
+            rv[:, 0],
+            rv[:, 1],
+            arrow * np.cos(rv[:, 2]),
+            arrow * np.sin(rv[:, 2]),
+            color=colours,
+            angles="xy",
+            scale_units="xy",
+            scale=1.0,
+            width=0.003,
+            zorder=5,
+        )
+        ax.scatter(rv[:, 0], rv[:, 1], s=6.0, c=colours, zorder=5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, reference frame)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or f"reference trajectory, {len(track)} scans", fontsize="medium")
+    return fig
+
+
 def group_colours(groups: ArrayLike) -> NDArray[np.float64]:
     """An RGBA colour per group id (a neighbourhood): the same id, the same colour."""
     ids = np.asarray(groups, dtype=np.int64)

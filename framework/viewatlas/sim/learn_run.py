@@ -24,6 +24,7 @@ from tqdm import tqdm
 from viewatlas.atomic import write_json
 from viewatlas.config import Config
 from viewatlas.contracts import (
+    CommandLimits,
     ComponentContext,
     HeavyChangeTest,
     InverseMemory,
@@ -63,7 +64,7 @@ class Components:
 
 
 def build_components(
-    config: Config, host: PluginHost, session: Session, truth: GroundTruth | None
+    config: Config, host: PluginHost, limits: CommandLimits, truth: GroundTruth | None
 ) -> Components:
     """Build the encoder, the heavy-change test, the memory and the filters from ``config``.
 
@@ -82,9 +83,9 @@ def build_components(
         names[slot] = [name]
         context: Any
         if slot == "inverse_memory":
-            context = MemoryContext(session.limits, rng_for(seed, slot, name))
+            context = MemoryContext(limits, rng_for(seed, slot, name))
         else:
-            context = ComponentContext(session.limits, rng_for(seed, slot, name))
+            context = ComponentContext(limits, rng_for(seed, slot, name))
         return host.build(slot, name, config.plugin_table(slot, name), context)
 
     encoder = one("view_encoder")
@@ -93,7 +94,7 @@ def build_components(
     reference_test = heavy_change
     if config.anchor_table():
         table = {**config.plugin_table("heavy_change", name), **config.anchor_table()}
-        anchor = ComponentContext(session.limits, rng_for(seed, "heavy_change", name, "anchor"))
+        anchor = ComponentContext(limits, rng_for(seed, "heavy_change", name, "anchor"))
         reference_test = host.build("heavy_change", name, table, anchor)
     memory = one("inverse_memory")
     filters = []
@@ -102,7 +103,7 @@ def build_components(
         rng = rng_for(seed, "loop_filters", name)
         table = config.plugin_table("loop_filters", name)
         filters.append(
-            host.build("loop_filters", name, table, LoopFilterContext(session.limits, rng, oracle))
+            host.build("loop_filters", name, table, LoopFilterContext(limits, rng, oracle))
         )
     names["loop_filters"] = config.selected("loop_filters")
     return Components(encoder, heavy_change, reference_test, memory, filters, names)
@@ -140,7 +141,7 @@ class LearnRun:
         self.session = Session(config, self.host, self.world)
         self.truth = GroundTruth(Thresholds.for_world(self.world.size), self.world.size)
         self.session.view_sensed.connect(self.truth.on_view_sensed)
-        self.components = build_components(config, self.host, self.session, self.truth)
+        self.components = build_components(config, self.host, self.session.limits, self.truth)
         options = LearnerOptions(**config.data["learner"])
         c = self.components
         self.learner = Learner(

@@ -38,7 +38,7 @@ from viewatlas.sim.geodesic import FreeSpace
 from viewatlas.sim.learn_run import build_components
 from viewatlas.sim.pose import Pose, wrap_angle
 from viewatlas.sim.session import Session
-from viewatlas.sim.supervisor import model_config, model_world, rv_poses
+from viewatlas.sim.supervisor import model_config, model_world, require_simulated, rv_poses
 
 BUDGET_FACTOR = 3
 """A trial may take this many times the command count of the route from its start RV."""
@@ -107,6 +107,7 @@ class NavigationRun:
         if trials <= 0:
             raise UserError(f"--trials must be a positive number, not {trials}.")
         self.model: Model = load_model(model_path)
+        require_simulated(self.model, "navigate")
         config = model_config(self.model).with_values({"observers.use": []}, "navigate")
         if seed is not None:
             config = config.with_values({"seed": seed}, "--seed")
@@ -118,7 +119,7 @@ class NavigationRun:
         self.host = PluginHost()
         self.world = model_world(self.model)
         self.session = Session(config, self.host, self.world)
-        components = build_components(config, self.host, self.session, None)
+        components = build_components(config, self.host, self.session.limits, None)
         self.components = components
         try:
             components.memory.load_state(self.model.memory)

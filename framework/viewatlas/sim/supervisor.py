@@ -29,6 +29,20 @@ def model_config(model: Model) -> Config:
     return Config(dict(model.config), {})
 
 
+def require_simulated(model: Model, what: str) -> None:
+    """Refuse a model learnt from a recorded log where the simulator is needed.
+
+    Raises:
+        UserError: the model was written by ``viewatlas replay``.
+    """
+    log = model.run.get("log")
+    if log is not None:
+        raise UserError(
+            f"this model was learnt from the recorded log {log}, not in a simulated world: "
+            f"{what} needs the simulator."
+        )
+
+
 def model_world(model: Model) -> World:
     """The world a model was learnt in.
 
@@ -65,6 +79,7 @@ def replay_poses(config: Config, world: World, steps: int) -> NDArray[np.float64
 
 def rv_poses(model: Model, atlas: Atlas, world: World | None = None) -> NDArray[np.float64]:
     """The true pose (rows x, y, heading) at which each RV of ``atlas`` was read."""
+    require_simulated(model, "finding where its RVs were read (region name --at)")
     world = world or model_world(model)
     steps = atlas.views.steps
     last = int(steps.max()) if len(steps) else 0

@@ -355,7 +355,7 @@ SLOT_CHECK_MODULES["inverse_memory"] = "viewatlas.testing.memory_checks"
 SLOT_CHECK_MODULES["heavy_change"] = "viewatlas.testing.heavy_change_checks"
 
 KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
-    "sensor": frozenset({"pose", "batch", "deterministic", "replay"}),
+    "sensor": frozenset({"pose", "batch", "deterministic"}),
     "view_encoder": frozenset({"deterministic"}),
     "heavy_change": frozenset({"symmetric"}),
     "inverse_memory": frozenset({"deterministic"}),

@@ -1,0 +1,407 @@
+"""``viewatlas replay``: learn an atlas from a recorded laser log, judged by its reference poses.
+
+The same learner as ``viewatlas learn`` gets the log's flow: one view per scan, and between
+two scans the command the odometry gives. Nothing else crosses: the reference pose of each
+scan (the SLAM-corrected pose of a CARMEN log, a ground-truth topic of a bag) goes to the
+:class:`ReplayTruth` only.
+
+**Commands.** The odometry increment ``(dx, dy, dtheta)`` between two scans, in the earlier
+scan's frame, becomes the paper's command: ``turn = dtheta`` and ``move`` = the displacement's
+component along the new heading. What lies across it is dropped: on Intel, under 0.33 m in 99 %
+of the increments; on Freiburg 079, under 7 mm. The command limits of the inverse memory
+are the log's own: ``recorded.limit_quantile`` of its turns and moves, times
+``recorded.limit_margin``.
+
+**Stages.** (1) read the log; (2) train the inverse memory on the log's own consecutive pairs
+(every ``recorded.held_out_every``-th one held out to measure it); (3) learn VIEWS and ATLAS
+over the flow; (4) write the model, the statistics, ``replay.png`` and ``report.json``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from viewatlas.atomic import write_json
+from viewatlas.config import Config
+from viewatlas.contracts import Command, CommandLimits, CommandPair
+from viewatlas.errors import LogError
+from viewatlas.host import PluginHost
+from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
+from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
+from viewatlas.learning.learner import Learner, LearnerOptions
+from viewatlas.learning.model import MODEL_FILE, Model, save_model
+from viewatlas.learning.statistics import LapStatistics
+from viewatlas.runinfo import resolved_config, write_run_info
+from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
+from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
+from viewatlas.sim.learn_run import build_components
+from viewatlas.sim.training import memory_error
+
+NAMED_CONFIG = "laser-logs"
+"""The named config ``viewatlas replay`` starts from (``viewatlas/defaults/laser-logs.toml``)."""
+
+
+def command_of(odometry: tuple[float, float, float]) -> Command:
+    """The paper's command for an odometry increment ``(dx, dy, dtheta)``: turn by
+    ``dtheta``, then move along the new heading by the displacement's component on it."""
+    dx, dy, dtheta = odometry
+    return Command(dtheta, dx * math.cos(dtheta) + dy * math.sin(dtheta))
+
+
+def log_limits(commands: Sequence[Command], quantile: float, margin: float) -> CommandLimits:
+    """Command limits that hold a log's commands: the ``quantile`` of ``|turn|`` and
+    ``|move|``, times ``margin``."""
+    turns = np.abs([c.turn for c in commands]) if commands else np.zeros(1)
+    moves = np.abs([c.move for c in commands]) if commands else np.zeros(1)
+    turn = float(np.quantile(turns, quantile)) * margin
+    move = float(np.quantile(moves, quantile)) * margin
+    return CommandLimits(max(turn, math.radians(0.5)), max(move, 1e-3))
+
+
+@dataclass
+class ReplayTruth:
+    """Judges the learner's events by the log's reference poses (the evaluator's side).
+
+    Args:
+        poses: the reference pose of each scan, rows ``x, y, heading`` (metres, radians).
+        distance: two poses show the same place within this many metres ...
+        heading: ... and this many radians.
+        revisit_gap: a revisit comes at least this many scans after the earlier visit.
+    """
+
+    poses: NDArray[np.float64]
+    distance: float
+    heading: float
+    revisit_gap: int
+    rv_step: dict[int, int] = field(default_factory=dict)
+    closures: list[tuple[int, int, bool]] = field(default_factory=list)
+    merges: list[tuple[int, int, bool]] = field(default_factory=list)
+    members: dict[int, list[int]] = field(default_factory=dict)
+    recalled: dict[int, bool] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.revisit = self._revisits()
+        self._learner: Learner | None = None
+
+    def _near(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each pose of ``a`` is the same place as each of ``b`` (an ``a x b`` mask)."""
+        d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+        dh = np.abs((a[:, None, 2] - b[None, :, 2] + np.pi) % (2 * np.pi) - np.pi)
+        result: NDArray[np.bool_] = (d <= self.distance) & (dh <= self.heading)
+        return result
+
+    def _revisits(self) -> NDArray[np.bool_]:
+        """Per scan: whether a scan at least ``revisit_gap`` earlier shows the same place."""
+        n = len(self.poses)
+        revisit = np.zeros(n, dtype=np.bool_)
+        for start in range(self.revisit_gap, n, 512):
+            block = np.arange(start, min(n, start + 512))
+            near = self._near(self.poses[block], self.poses[: block[-1] - self.revisit_gap + 1])
+            earlier = np.arange(near.shape[1])[None, :] <= (block[:, None] - self.revisit_gap)
+            revisit[block] = (near & earlier).any(axis=1)
+        return revisit
+
+    def same_place(self, step_a: int, step_b: int) -> bool:
+        """Whether the reference poses of two scans show the same place."""
+        return bool(self._near(self.poses[[step_a]], self.poses[[step_b]])[0, 0])
+
+    def connect(self, learner: Learner) -> None:
+        """Listen to the learner's signals."""
+        self._learner = learner
+        learner.view_added.connect(self._on_view_added)
+        learner.loop_closed.connect(self._on_loop_closed)
+        learner.neighbourhoods_merged.connect(self._on_merged)
+        learner.localised.connect(self._on_localised)
+
+    def _on_view_added(self, event: ViewAdded) -> None:
+        self.rv_step[event.view] = event.step
+        self.members.setdefault(event.neighbourhood, []).append(event.view)
+
+    def _on_loop_closed(self, event: LoopClosed) -> None:
+        correct = self.same_place(event.step, self.rv_step[event.view])
+        self.closures.append((event.step, event.view, correct))
+
+    def _on_merged(self, event: NeighbourhoodsMerged) -> None:
+        kept = self.members.get(event.kept, [])
+        removed = self.members.pop(event.removed, [])
+        steps_a = [self.rv_step[v] for v in kept]
+        steps_b = [self.rv_step[v] for v in removed]
+        correct = bool(
+            steps_a and steps_b and self._near(self.poses[steps_a], self.poses[steps_b]).any()
+        )
+        self.merges.append((event.kept, event.removed, correct))
+        self.members[event.kept] = kept + removed
+
+    def _on_localised(self, event: Localised) -> None:
+        step = event.step
+        if not self.revisit[step] or self._learner is None:
+            return
+        known = False
+        if event.neighbourhood is not None:
+            atlas = self._learner.atlas
+            # An RV of the earlier visit: read at least revisit_gap scans before this one (the
+            # RV of this very scan would show the place trivially).
+            steps = [
+                s
+                for v in atlas.neighbourhood(event.neighbourhood).views
+                if (s := atlas.views.step_of(v)) <= step - self.revisit_gap
+            ]
+            known = bool(steps) and bool(self._near(self.poses[[step]], self.poses[steps]).any())
+        self.recalled[step] = known
+
+    def report(self) -> dict[str, Any]:
+        """The measures of the replay so far."""
+        closures = [c for _, _, c in self.closures]
+        merges = [c for _, _, c in self.merges]
+        recalled = list(self.recalled.values())
+        return {
+            "loop_closures": len(closures),
+            "loop_closures_correct": sum(closures),
+            "loop_closure_precision": sum(closures) / len(closures) if closures else None,
+            "merges": len(merges),
+            "merge_precision": sum(merges) / len(merges) if merges else None,
+            "revisits": int(self.revisit.sum()),
+            "revisit_recall": sum(recalled) / len(recalled) if recalled else None,
+            "thresholds": {
+                "distance_m": self.distance,
+                "heading_deg": math.degrees(self.heading),
+                "revisit_gap_scans": self.revisit_gap,
+            },
+        }
+
+
+class ReplayRun:
+    """One ``viewatlas replay`` run.
+
+    Args:
+        config: the resolved configuration (``replay.use`` picks the reader).
+        log: the log file or bag.
+        out_dir: where the outputs go.
+        skip_bad: skip malformed lines or messages instead of stopping.
+        progress: show progress bars.
+        command: the command line, recorded in ``run.json``.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        log: Path,
+        out_dir: Path,
+        *,
+        skip_bad: bool = False,
+        progress: bool = True,
+        command: Sequence[str] = (),
+    ) -> None:
+        self.config = config
+        self.log = log
+        self.out_dir = out_dir
+        self.progress = progress
+        self.command = list(command)
+        self.host = PluginHost()
+        self.format = config.selected("replay")[0]
+        table = config.plugin_table("replay", self.format)
+        self.source: ReplaySource = self.host.build(
+            "replay", self.format, table, ReplayContext(log, skip_bad)
+        )
+        self.scans: list[Scan] = []
+        self.seconds: dict[str, float] = {}
+        self.memory_figures: dict[str, Any] = {}
+
+    def read(self) -> list[Scan]:
+        """Stage 1: read every scan of the log.
+
+        Raises:
+            LogError: the log is malformed (without ``skip_bad``), or holds fewer than two
+                scans.
+        """
+        started = time.perf_counter()
+        with tqdm(unit="scan", desc="reading", disable=not self.progress) as bar:
+            for scan in self.source.scans():
+                self.scans.append(scan)
+                bar.update(1)
+        if len(self.scans) < 2:
+            raise LogError(f"log {self.log} holds {len(self.scans)} scans; replay needs two.")
+        self.seconds["read"] = time.perf_counter() - started
+        return self.scans
+
+    def run(self) -> list[Path]:
+        """All stages; returns the files written."""
+        if not self.scans:
+            self.read()
+        recorded = self.config.data["recorded"]
+        commands = [command_of(s.odometry) for s in self.scans[1:]]
+        self.limits = log_limits(commands, recorded["limit_quantile"], recorded["limit_margin"])
+        poses = np.array(
+            [
+                (np.nan, np.nan, np.nan)
+                if s.reference is None
+                else (s.reference.x, s.reference.y, s.reference.heading)
+                for s in self.scans
+            ]
+        )
+        self.truth = ReplayTruth(
+            poses,
+            float(recorded["match_distance"]),
+            math.radians(recorded["match_heading_deg"]),
+            int(recorded["revisit_gap"]),
+        )
+        components = build_components(self.config, self.host, self.limits, None)
+        self.components = components
+        started = time.perf_counter()
+        codes = [components.encoder.encode(s.view) for s in self.scans]
+        self._train(codes, commands, int(recorded["held_out_every"]))
+        self.seconds["train"] = time.perf_counter() - started
+        options = LearnerOptions(**self.config.data["learner"])
+        self.learner = Learner(
+            components.encoder,
+            components.heavy_change,
+            components.memory,
+            components.filters,
+            options,
+            components.reference_test,
+        )
+        self.truth.connect(self.learner)
+        self.statistics = LapStatistics()
+        self.statistics.connect(self.learner)
+        started = time.perf_counter()
+        lap = int(recorded["lap_scans"])
+        self.learner.start(self.scans[0].view)
+        with tqdm(
+            total=len(self.scans) - 1, unit="scan", desc="learning", disable=not self.progress
+        ) as bar:
+            for k, (scan, command) in enumerate(zip(self.scans[1:], commands, strict=True), 1):
+                self.learner.process(command, scan.view)
+                if k % lap == 0:
+                    self.statistics.end_lap()
+                bar.update(1)
+        self.statistics.finish()
+        self.seconds["learn"] = time.perf_counter() - started
+        return self.write()
+
+    def _train(self, codes: list[Any], commands: list[Command], every: int) -> None:
+        """Train the memory on the log's consecutive pairs; measure it on the held-out ones."""
+        pairs = [CommandPair(codes[k - 1], commands[k - 1], codes[k]) for k in range(1, len(codes))]
+        held = [p for i, p in enumerate(pairs) if every and i % every == every - 1]
+        train = [p for i, p in enumerate(pairs) if not (every and i % every == every - 1)]
+        memory = self.components.memory
+        memory.train(train)
+        error = memory_error(memory, held, self.limits) if held else None
+        self.memory_figures = {
+            "memory_training_pairs": len(train),
+            "memory_held_out_pairs": 0 if error is None else error.count,
+            "memory_rmse_turn_deg": None if error is None else error.rmse_turn_deg,
+            "memory_rmse_move": None if error is None else error.rmse_move,
+            "memory_no_estimate_fraction": None if error is None else error.no_estimate_fraction,
+        }
+
+    # -- outputs ----------------------------------------------------------------------
+
+    def report(self) -> dict[str, Any]:
+        """``report.json``."""
+        atlas = self.learner.atlas
+        report: dict[str, Any] = {
+            "log": str(self.log),
+            "format": self.format,
+            "scans": len(self.scans),
+            "skipped": self.source.skipped,
+            "views": len(atlas.views),
+            "neighbourhoods_introduced": self.statistics.rows[-1].introduced
+            if self.statistics.rows
+            else len(atlas),
+            "neighbourhoods_active": len(atlas),
+        }
+        report.update(self.truth.report())
+        report["command_limits"] = {
+            "max_turn_deg": math.degrees(self.limits.max_turn),
+            "max_move_m": self.limits.max_move,
+        }
+        report.update(self.memory_figures)
+        report["seconds"] = dict(self.seconds)
+        report["scans_per_second"] = (len(self.scans) - 1) / max(self.seconds["learn"], 1e-9)
+        report["plugins"] = {slot: ",".join(n) for slot, n in self.components.names.items()}
+        report["plugins"]["replay"] = self.format
+        return report
+
+    def plugins(self) -> dict[str, Any]:
+        """Every plugin used, per slot, with its distribution and version."""
+        described: dict[str, Any] = {}
+        names = {**self.components.names, "replay": [self.format]}
+        for slot, chosen in names.items():
+            entries = []
+            for name in chosen:
+                impl = self.host.implementation(slot, name)
+                entries.append(
+                    {
+                        "name": name,
+                        "plugin": impl.provenance.plugin,
+                        "module": impl.module,
+                        "distribution": impl.provenance.distribution,
+                        "version": impl.provenance.version,
+                    }
+                )
+            described[slot] = entries
+        return described
+
+    def write(self) -> list[Path]:
+        """Write the model, the statistics, ``replay.png``, ``atlas.png``, ``range.png``,
+        ``report.json`` and the run records."""
+        atlas = self.learner.atlas
+        model = Model(
+            learner=self.learner.state(),
+            memory=self.components.memory.state(),
+            config=resolved_config(self.config, self.host).data,
+            plugins=self.plugins(),
+            run={"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures},
+            extra={GEOGRAPHY_KEY: Geography.automatic(atlas, self.config.seed).to_dict()},
+        )
+        out = self.out_dir
+        written = [
+            save_model(out / MODEL_FILE, model),
+            self.statistics.write_csv(out / "stats.csv"),
+            self.statistics.write_png(out / "stats.png"),
+        ]
+        steps = atlas.views.steps
+        trajectory = self.truth.poses
+        links = [
+            (*trajectory[atlas.views.step_of(sv), :2], *trajectory[atlas.views.step_of(tv), :2])
+            for _, sv, _, tv in atlas.links()
+        ]
+        report = self.report()
+        fig = trajectory_figure(
+            trajectory,
+            reference_views=trajectory[steps],
+            neighbourhoods=np.asarray(atlas.views.owner),
+            links=np.asarray(links, dtype=np.float64).reshape(-1, 4),
+            title=(
+                f"{self.log.name}: {len(atlas.views)} RVs in {len(atlas)} neighbourhoods, "
+                f"{report['loop_closures']} loop closures"
+            ),
+        )
+        written.append(save_figure(fig, out / "replay.png"))
+        sizes = {n.id: len(n.views) for n in atlas}
+        title = f"ATLAS: {len(atlas)} neighbourhoods, {len(atlas.views)} reference views"
+        written.append(
+            save_figure(atlas_figure(atlas.graph, sizes, title=title), out / "atlas.png")
+        )
+        last = self.scans[-1]
+        fig = range_figure(last.view, title=f"{self.log.name}: the last scan ({last.where})")
+        written.append(save_figure(fig, out / "range.png"))
+        written.append(write_json(out / "report.json", report))
+        written += write_run_info(
+            out,
+            self.config,
+            self.host,
+            command=self.command,
+            plugins=self.plugins(),
+            world={"name": self.log.name, "source": str(self.log)},
+        )
+        return written

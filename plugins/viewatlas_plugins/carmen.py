@@ -1,0 +1,297 @@
+"""The replay source ``carmen``: CARMEN laser logs, plain or gzip (slot ``replay``).
+
+It reads ``FLASER`` and ``ROBOTLASER1`` scans and ``ODOM`` lines, with the conventions of
+``../shared/data/README.md`` (the Radish and Freiburg logs):
+
+- **Bearings.** ``FLASER`` carries no angles: its ``n`` readings span 180 degrees
+  counter-clockwise from -90 degrees, ``180 / n`` degrees apart. ``ROBOTLASER1`` gives its
+  start angle and angular resolution.
+- **No return.** Readings that are NaN, negative, or at or beyond ``max_range`` (the SICK
+  logs write 81.83 or 81.91 for no return) become ``inf``. ``ROBOTLASER1`` also caps them at its
+  own max range.
+- **Odometry.** The increment between scans ``k-1`` and ``k`` is
+  ``inverse(P[k-1]) o O[k]`` (SE(2) composition). ``P[k-1]`` is scan ``k-1``'s odometry
+  pose: the ``odom_*`` triple of ``FLASER``, the robot pose of ``ROBOTLASER1``. ``O[k]`` is
+  the last ``ODOM`` line before scan ``k``.
+  - In the corrected logs, both triples of a scan hold the SLAM-corrected pose, and the
+    ``ODOM`` lines between two scans are that pose composed with the raw increment, so this
+    rebuilds the raw odometry (to 0.1 mm and 2e-5 rad on Intel).
+  - In a raw log, it is the plain odometry difference.
+  - Without an ``ODOM`` line between two scans, ``O[k]`` is scan ``k``'s own odometry pose.
+- **Reference pose.** It is the scan's ``x y theta`` (``FLASER``) or the robot pose
+  (``ROBOTLASER1``): the corrected pose in a corrected log, which goes to the evaluator only.
+
+Other messages (``PARAM``, ``NEFF``, ``SYNC``, ``RLASER``, ...) are ignored.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar, TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from viewatlas.config import require_non_negative
+from viewatlas.contracts import View
+from viewatlas.errors import ConfigError, LogError
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.sim.pose import Pose, wrap_angle
+
+
+@dataclass(frozen=True, slots=True)
+class CarmenOptions:
+    """The options of ``carmen`` (the ``[replay]`` table when ``use = "carmen"``).
+
+    Attributes:
+        max_range: readings at or beyond this (metres) are no returns; the SICK logs write
+            81.83 or 81.91 for no return, and real returns end below 40 m.
+    """
+
+    max_range: float = 40.0
+
+
+def compose(
+    a: tuple[float, float, float], b: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """The SE(2) pose ``a o b``: ``b`` expressed in ``a``'s frame, taken to the world."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
+
+
+def between(
+    a: tuple[float, float, float], b: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """The SE(2) increment ``inverse(a) o b``: pose ``b`` in ``a``'s frame."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2]))
+
+
+def no_returns(readings: NDArray[np.float64], max_range: float) -> NDArray[np.float64]:
+    """``readings`` with NaN, negative and at-or-beyond-``max_range`` values as ``inf``."""
+    out = readings.copy()
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(out) | (out < 0.0) | (out >= max_range)
+    out[bad] = np.inf
+    return out
+
+
+def flaser_bearings(beams: int) -> NDArray[np.float64]:
+    """The FLASER convention: 180 degrees counter-clockwise from -90, ``180 / n`` apart."""
+    return -0.5 * math.pi + np.arange(beams, dtype=np.float64) * (math.pi / beams)
+
+
+def open_log(path: Path) -> TextIO:
+    """The log at ``path`` as text, gunzipped when it is gzip (by its first bytes).
+
+    Raises:
+        LogError: it does not exist or cannot be read.
+    """
+    try:
+        with path.open("rb") as raw:
+            magic = raw.read(2)
+        if magic == b"\x1f\x8b":
+            return io.TextIOWrapper(gzip.open(path, "rb"), encoding="utf-8", errors="replace")
+        return path.open("r", encoding="utf-8", errors="replace")
+    except FileNotFoundError:
+        raise LogError(f"log file {path} does not exist.") from None
+    except OSError as exc:
+        raise LogError(f"log file {path} cannot be read: {exc}.") from None
+
+
+class _Malformed(Exception):
+    """One line is malformed; the message says what is wrong."""
+
+
+class CarmenLog:
+    """Reads a CARMEN log scan by scan (see the module docstring for the conventions).
+
+    Args:
+        options: the options.
+        context: the log's path and whether to skip malformed lines.
+
+    Raises:
+        ConfigError: an option is not a finite positive number.
+    """
+
+    Options: ClassVar[type] = CarmenOptions
+    capabilities: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, options: CarmenOptions, context: ReplayContext) -> None:
+        if require_non_negative("replay 'carmen'", "max_range", options.max_range) == 0:
+            raise ConfigError("replay 'carmen': option 'max_range' must be > 0, not 0.")
+        self.options = options
+        self.path = Path(context.path)
+        self.skip_bad = context.skip_bad
+        self._skipped = 0
+
+    @property
+    def skipped(self) -> int:
+        """How many malformed lines were skipped."""
+        return self._skipped
+
+    def scans(self) -> Iterator[Scan]:
+        """The scans of the log, in order.
+
+        Raises:
+            LogError: the file is missing or unreadable, or (without ``skip_bad``) a line is
+                malformed: the message names the file, the line number and what is wrong.
+        """
+        self._skipped = 0
+        beams: int | None = None
+        previous_odometry: tuple[float, float, float] | None = None
+        last_odom: tuple[float, float, float] | None = None
+        index = 0
+        with open_log(self.path) as text:
+            for number, line in enumerate(text, start=1):
+                fields = line.split()
+                if not fields or fields[0].startswith("#"):
+                    continue
+                kind = fields[0]
+                try:
+                    if kind == "ODOM":
+                        last_odom = _triple(fields, 1, "ODOM")
+                        continue
+                    if kind == "FLASER":
+                        parsed = self._flaser(fields)
+                    elif kind == "ROBOTLASER1":
+                        parsed = self._robotlaser(fields)
+                    else:
+                        continue
+                    ranges, bearings, max_range, reference, odometry_pose, stamp = parsed
+                    if beams is None:
+                        beams = len(ranges)
+                    elif len(ranges) != beams:
+                        raise _Malformed(
+                            f"{kind} has {len(ranges)} readings, but the log's first scan had "
+                            f"{beams}"
+                        )
+                except _Malformed as exc:
+                    if self.skip_bad:
+                        self._skipped += 1
+                        continue
+                    raise LogError(f"{self.path}: line {number}: {exc}.") from None
+                if previous_odometry is None:
+                    increment = (0.0, 0.0, 0.0)
+                else:
+                    after = last_odom if last_odom is not None else odometry_pose
+                    increment = between(previous_odometry, after)
+                previous_odometry, last_odom = odometry_pose, None
+                view = View(ranges, bearings, max_range, "inf", None)
+                yield Scan(index, f"line {number}", view, increment, reference, stamp)
+                index += 1
+
+    def _flaser(
+        self, fields: list[str]
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], float, Pose, tuple[float, float, float], float
+    ]:
+        n = _count(fields, 1, "FLASER")
+        readings = _numbers(fields, 2, n, "FLASER readings")
+        rest = 2 + n
+        reference = _triple(fields, rest, "FLASER x y theta")
+        odometry = _triple(fields, rest + 3, "FLASER odom_x odom_y odom_theta")
+        stamp = _number(fields, rest + 6, "FLASER ipc_timestamp")
+        max_range = self.options.max_range
+        return (
+            no_returns(readings, max_range),
+            flaser_bearings(n),
+            max_range,
+            Pose(*reference),
+            odometry,
+            stamp,
+        )
+
+    def _robotlaser(
+        self, fields: list[str]
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], float, Pose, tuple[float, float, float], float
+    ]:
+        start = _number(fields, 2, "ROBOTLASER1 start_angle")
+        resolution = _number(fields, 4, "ROBOTLASER1 angular_res")
+        own_max = _number(fields, 5, "ROBOTLASER1 max_range")
+        n = _count(fields, 8, "ROBOTLASER1")
+        readings = _numbers(fields, 9, n, "ROBOTLASER1 readings")
+        m = _count(fields, 9 + n, "ROBOTLASER1 remissions")
+        rest = 10 + n + m
+        robot = _triple(fields, rest + 3, "ROBOTLASER1 robot_x robot_y robot_theta")
+        stamp = _number(fields, rest + 11, "ROBOTLASER1 ipc_timestamp")
+        if not resolution > 0:
+            raise _Malformed(f"ROBOTLASER1 angular_res must be > 0, not {resolution:g}")
+        max_range = min(self.options.max_range, own_max) if own_max > 0 else self.options.max_range
+        bearings = start + np.arange(n, dtype=np.float64) * resolution
+        return no_returns(readings, max_range), bearings, max_range, Pose(*robot), robot, stamp
+
+
+def _number(fields: list[str], at: int, what: str) -> float:
+    if at >= len(fields):
+        raise _Malformed(f"{what} is missing: the line ends after {len(fields)} fields")
+    try:
+        value = float(fields[at])
+    except ValueError:
+        raise _Malformed(f"{what} is {fields[at]!r}, not a number") from None
+    return value
+
+
+def _count(fields: list[str], at: int, what: str) -> int:
+    value = _number(fields, at, f"{what} count")
+    if value != int(value) or value < 0:
+        raise _Malformed(f"{what} count is {fields[at]!r}, not a non-negative integer")
+    if at + 1 + int(value) > len(fields):
+        raise _Malformed(
+            f"{what} announces {int(value)} values but the line ends after {len(fields) - at - 1}"
+        )
+    return int(value)
+
+
+def _numbers(fields: list[str], at: int, count: int, what: str) -> NDArray[np.float64]:
+    try:
+        return np.array([float(v) for v in fields[at : at + count]], dtype=np.float64)
+    except ValueError:
+        bad = next(v for v in fields[at : at + count] if not _is_float(v))
+        raise _Malformed(f"{what} hold {bad!r}, not a number") from None
+
+
+def _triple(fields: list[str], at: int, what: str) -> tuple[float, float, float]:
+    x, y, theta = (_number(fields, at + i, what) for i in range(3))
+    if not all(math.isfinite(v) for v in (x, y, theta)):
+        raise _Malformed(f"{what} is not finite")
+    return x, y, theta
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@hookimpl
+def viewatlas_register_replay(registry: Registry) -> None:
+    """Register the replay source ``carmen``."""
+    registry.add(
+        "carmen",
+        CarmenLog,
+        options=CarmenOptions,
+        summary="CARMEN laser logs (FLASER, ROBOTLASER1, ODOM), plain or gzip",
+    )
+
+
+__all__ = [
+    "CarmenLog",
+    "CarmenOptions",
+    "between",
+    "compose",
+    "flaser_bearings",
+    "no_returns",
+    "open_log",
+]
