@@ -297,3 +297,24 @@ def test_an_empty_model_is_a_user_error(
         status, _, err = run(command, capsys)
         assert status == 2 and err.count("\n") == 1 and "Traceback" not in err
         assert ("empty" in err) if empty == "no-views" else ("corrupt or truncated" in err)
+
+
+def test_a_model_from_before_the_newer_tables_still_works(
+    model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = json.loads(model.read_text())
+    for table in ("navigation", "recorded", "replay"):
+        del data["config"][table]
+    del data["extra"]["geography"]
+    model.write_text(json.dumps(data))
+    out = tmp_path / "nav"
+    status, _, err = run(
+        ["navigate", str(model), "--trials", "2", "--out", str(out), "--quiet"], capsys
+    )
+    assert status == 0, err
+    assert (out / "config.toml").exists()
+    run_dir = tmp_path / "resume"
+    run_dir.mkdir()
+    shutil.copy(model, run_dir / "model.json")
+    status, _, err = run(["learn", "--resume", str(run_dir), "--laps", "4", "--quiet"], capsys)
+    assert status == 0, err

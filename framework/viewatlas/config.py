@@ -145,6 +145,21 @@ def load_config(
     return Config(data, sources)
 
 
+def config_over_defaults(data: Mapping[str, Any], source: str) -> Config:
+    """The default config with ``data`` (a resolved config, such as a model file's) over it.
+
+    A config written by an older viewatlas lacks the tables added since; they get their
+    defaults here.
+
+    Raises:
+        ConfigError: ``data`` holds a key this viewatlas does not know, or a wrong type.
+    """
+    merged = tomllib.loads(default_text())
+    sources: dict[str, str] = {}
+    _merge(merged, data, source, sources, prefix="")
+    return Config(merged, sources)
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         text = path.read_text(encoding="utf-8")

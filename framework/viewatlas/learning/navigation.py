@@ -8,18 +8,21 @@ RVs: a node of T), at every step it
 2. plans with espp from CRV to the goal over the GT-model, and re-plans whenever CRV leaves the
    route;
 3. steers along the route by local vision-guided control. The inverse memory estimates the
-   command from CV to each of the next ``lookahead`` RVs of the route: an RV whose command is
-   negligible is where the robot already is (the route advances past it); the nearest RV that
-   TR says one command reaches is the target, and the memory's command is executed. Where TR
-   reaches none of them (a heavy change lies between, so the memory matches nothing), the
-   commands recorded on G's edge toward the next RV, its control rule, are replayed.
+   command from CV to each of the next ``lookahead`` RVs of the route. An RV whose command is
+   negligible, or clearly backward, is where the robot already is or has passed, and the
+   route advances past it. The nearest RV that TR says one command reaches is the target,
+   and the memory's command is executed; a turn beyond the limit is cut to it with the move
+   shortened in proportion. Where TR reaches none of them (a heavy change lies between, so
+   the memory matches nothing), the commands recorded on G's edge toward the next RV, its
+   control rule, are replayed.
 
 It stops when it believes it is at the goal: CRV is a goal RV, or a goal RV is the next on the
-route and the memory's command to it is negligible, or the replay of the edge into it ended.
+route and the memory's command to it is negligible, or the plan ends.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -40,12 +43,15 @@ class NavigatorOptions:
             localised again in the whole atlas and the route planned anew.
         localisation_min_matches: the singular points TR must match when localising in the
             whole atlas (a loop closure asks for more; a wrong guess here costs a re-plan).
+        slow_turns: a turn cut to the limit shortens the move in proportion, so that the
+            robot can regain a route learnt at the turning limit.
     """
 
     lookahead: int = 4
     arrive_fraction: float = 0.15
     stall_steps: int = 5
     localisation_min_matches: int = 2
+    slow_turns: bool = True
 
     def __post_init__(self) -> None:
         if self.lookahead < 1 or self.stall_steps < 1 or not 0.0 < self.arrive_fraction < 1.0:
@@ -153,7 +159,7 @@ class Navigator:
             answers = [memory.reachable(code, atlas.code(v)) for v in ahead]
             first = answers[0]
             if first.command is not None and (
-                self._negligible(first.command) or first.command.move < 0.0
+                self._negligible(first.command) or self._behind(first.command)
             ):
                 self._reached(ahead[0])  # already there, or past it
                 if self.arrived:
@@ -237,6 +243,10 @@ class Navigator:
             self._advance(edge[1])  # the edge's control rule leads there
         return self._within_limits(command)
 
+    def _behind(self, command: Command) -> bool:
+        """Whether ``command`` leads back: the RV lies clearly behind the robot."""
+        return command.move < -self.options.arrive_fraction * self.limits.max_move
+
     def _negligible(self, command: Command) -> bool:
         """Whether ``command`` hardly moves the robot: the view is already there."""
         fraction = self.options.arrive_fraction
@@ -246,10 +256,17 @@ class Navigator:
         )
 
     def _within_limits(self, command: Command) -> Command:
-        """``command`` clipped just inside the paper's limits."""
+        """``command`` brought just inside the paper's limits.
+
+        A turn beyond the limit is cut to it, and the move shortened in proportion: turning
+        less while moving as far would carry the robot wide of its target, and a route learnt
+        at the turning limit could then never be regained.
+        """
         turn_limit = self.limits.max_turn * (1.0 - 1e-6)
         move_limit = self.limits.max_move * (1.0 - 1e-6)
-        return Command(
-            min(max(command.turn, -turn_limit), turn_limit),
-            min(max(command.move, 0.0), move_limit),
-        )
+        turn, move = command.turn, max(command.move, 0.0)
+        if abs(turn) > turn_limit:
+            if self.options.slow_turns:
+                move *= turn_limit / abs(turn)
+            turn = math.copysign(turn_limit, turn)
+        return Command(turn, min(move, move_limit))

@@ -22,7 +22,7 @@ from typing import Any
 from tqdm import tqdm
 
 from viewatlas.atomic import write_json
-from viewatlas.config import Config
+from viewatlas.config import Config, config_over_defaults
 from viewatlas.contracts import (
     CommandLimits,
     ComponentContext,
@@ -397,4 +397,11 @@ def _resumed_config(config: Config, model: Model) -> Config:
     driver["laps"] = config.data["driver"]["laps"]
     driver["steps"] = config.data["driver"]["steps"]
     data["driver"] = driver
-    return Config(data, {"driver.laps": "--laps", "driver.steps": "--steps"})
+    try:
+        resumed = config_over_defaults(data, "the model's config")
+    except ConfigError as exc:
+        raise ModelError(
+            f"the model to resume has a configuration this viewatlas cannot read: {exc}"
+        ) from None
+    resumed.sources.update({"driver.laps": "--laps", "driver.steps": "--steps"})
+    return resumed

@@ -13,11 +13,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import Config
+from viewatlas.config import Config, config_over_defaults
 from viewatlas.contracts import CommandLimits
-from viewatlas.errors import UserError
+from viewatlas.errors import ConfigError, UserError
 from viewatlas.learning.atlas import Atlas
-from viewatlas.learning.model import Model
+from viewatlas.learning.model import Model, ModelError
 from viewatlas.sim.drivers import make_driver
 from viewatlas.sim.scene import WorldScene
 from viewatlas.sim.simulator import Simulator
@@ -25,8 +25,16 @@ from viewatlas.sim.world import World, load_world
 
 
 def model_config(model: Model) -> Config:
-    """The configuration a model was learnt with."""
-    return Config(dict(model.config), {})
+    """The configuration a model was learnt with (tables added to viewatlas since then get
+    their defaults).
+
+    Raises:
+        ModelError: the model's configuration is not one this viewatlas reads.
+    """
+    try:
+        return config_over_defaults(model.config, "the model's config")
+    except ConfigError as exc:
+        raise ModelError(f"the model's configuration cannot be read: {exc}") from None
 
 
 def require_simulated(model: Model, what: str) -> None:
