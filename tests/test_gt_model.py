@@ -318,3 +318,17 @@ def test_a_model_from_before_the_newer_tables_still_works(
     shutil.copy(model, run_dir / "model.json")
     status, _, err = run(["learn", "--resume", str(run_dir), "--laps", "4", "--quiet"], capsys)
     assert status == 0, err
+
+
+def test_t_is_rooted_with_the_rvs_as_its_leaves(learnt: Path) -> None:
+    gt = gt_model(load_model(learnt))
+    gt.name_region("hall", [1, 2])
+    tree = gt.geography.tree(gt.atlas)
+    assert [n for n, d in tree.in_degree() if d == 0] == ["world"]  # the unique source
+    leaves = {n for n, d in tree.out_degree() if d == 0}
+    assert leaves == {f"v{v}" for v in range(len(gt.atlas.views))}  # V_G
+    assert set(tree.successors("hall")) == {"n1", "n2"}
+    # Districts partition the neighbourhoods: each n<id> has one district parent.
+    for n in gt.atlas:
+        parents = [p for p in tree.predecessors(f"n{n.id}") if p.startswith("district-")]
+        assert len(parents) == 1

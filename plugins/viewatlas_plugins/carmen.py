@@ -89,6 +89,51 @@ def flaser_bearings(beams: int) -> NDArray[np.float64]:
     return -0.5 * math.pi + np.arange(beams, dtype=np.float64) * (math.pi / beams)
 
 
+SAMPLE_SCANS = 20
+"""How many scans the sample logs of :meth:`CarmenLog.write_sample` (and ``rosbag``'s) hold."""
+
+SAMPLE_BEAMS = 180
+"""The beams of a sample scan: 180 degrees, one degree apart, as the SICK of the Intel log."""
+
+SAMPLE_NO_RETURN = 81.91
+"""What a sample scan reads for no return, like the SICK logs."""
+
+
+def sample_drive(
+    scans: int = SAMPLE_SCANS,
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float], list[float], float]]:
+    """A drive through an empty 12 m x 8 m room, for the sample logs of the conformance kit.
+
+    The robot drives a slow left arc. Each scan is ``(truth, odometry, readings, stamp)``:
+    the true pose, the odometry pose (the truth with a heading drift of 0.5 degrees per scan,
+    its position integrated with that heading), :data:`SAMPLE_BEAMS` readings (the distance to
+    the walls by the FLASER bearings, with two beams of each scan reading
+    :data:`SAMPLE_NO_RETURN` and, in every fifth scan, one reading NaN) and the time stamp.
+    """
+    width, height = 12.0, 8.0
+    bearings = flaser_bearings(SAMPLE_BEAMS)
+    drive = []
+    x, y, theta = 2.0, 2.0, 0.2
+    ox, oy, otheta = x, y, theta
+    for k in range(scans):
+        angles = theta + bearings
+        c, s = np.cos(angles), np.sin(angles)
+        with np.errstate(divide="ignore"):
+            tx = np.where(c > 0, (width - x) / c, np.where(c < 0, -x / c, np.inf))
+            ty = np.where(s > 0, (height - y) / s, np.where(s < 0, -y / s, np.inf))
+        readings = [float(v) for v in np.minimum(tx, ty)]
+        for beam in ((7 * k) % SAMPLE_BEAMS, (7 * k + 90) % SAMPLE_BEAMS):
+            readings[beam] = SAMPLE_NO_RETURN
+        if k % 5 == 2:
+            readings[(11 * k) % SAMPLE_BEAMS] = math.nan
+        drive.append(((x, y, theta), (ox, oy, otheta), readings, 1000.0 + 0.1 * k))
+        step, turn = 0.25, 0.05
+        x, y, theta = x + step * math.cos(theta), y + step * math.sin(theta), theta + turn
+        otheta += turn + math.radians(0.5)
+        ox, oy = ox + step * math.cos(otheta), oy + step * math.sin(otheta)
+    return drive
+
+
 def open_log(path: Path) -> TextIO:
     """The log at ``path`` as text, gunzipped when it is gzip (by its first bytes).
 
@@ -123,7 +168,7 @@ class CarmenLog:
     """
 
     Options: ClassVar[type] = CarmenOptions
-    capabilities: ClassVar[tuple[str, ...]] = ()
+    capabilities: ClassVar[tuple[str, ...]] = ("sample",)
 
     def __init__(self, options: CarmenOptions, context: ReplayContext) -> None:
         if require_non_negative("replay 'carmen'", "max_range", options.max_range) == 0:
@@ -137,6 +182,37 @@ class CarmenLog:
     def skipped(self) -> int:
         """How many malformed lines were skipped."""
         return self._skipped
+
+    @staticmethod
+    def write_sample(directory: Path, *, malformed: bool = False) -> Path:
+        """Write a small raw CARMEN log for the conformance kit and return its path.
+
+        The log holds :data:`SAMPLE_SCANS` ``FLASER`` scans of a drive through a room
+        (:func:`sample_drive`), each after an ``ODOM`` line, with a few no-return readings
+        (81.91, the SICK's, and ``nan``) and the true pose as the reference. With
+        ``malformed``, the scan in the middle has a reading that is not a number, so that the
+        log has exactly one malformed line.
+
+        Args:
+            directory: an existing directory; the log is ``sample.log`` (or
+                ``sample-malformed.log``) in it, replaced if it exists.
+            malformed: corrupt one line in the middle.
+        """
+        lines = ["# A sample log written by viewatlas_plugins.carmen for the conformance kit."]
+        drive = sample_drive()
+        for k, (truth, odometry, readings, stamp) in enumerate(drive):
+            values = " ".join("nan" if math.isnan(r) else f"{r:.3f}" for r in readings)
+            if malformed and k == len(drive) // 2:
+                values = "oops " + values.split(" ", 1)[1]
+            odom = " ".join(f"{v:.6f}" for v in odometry)
+            pose = " ".join(f"{v:.6f}" for v in truth)
+            lines.append(f"ODOM {odom} 0 0 0 {stamp:.3f} sample {stamp:.3f}")
+            lines.append(
+                f"FLASER {len(readings)} {values} {pose} {odom} {stamp:.3f} sample {stamp:.3f}"
+            )
+        path = directory / ("sample-malformed.log" if malformed else "sample.log")
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        return path
 
     def scans(self) -> Iterator[Scan]:
         """The scans of the log, in order.
@@ -283,10 +359,14 @@ def viewatlas_register_replay(registry: Registry) -> None:
         CarmenLog,
         options=CarmenOptions,
         summary="CARMEN laser logs (FLASER, ROBOTLASER1, ODOM), plain or gzip",
+        capabilities=CarmenLog.capabilities,
     )
 
 
 __all__ = [
+    "SAMPLE_BEAMS",
+    "SAMPLE_NO_RETURN",
+    "SAMPLE_SCANS",
     "CarmenLog",
     "CarmenOptions",
     "between",
@@ -294,4 +374,5 @@ __all__ = [
     "flaser_bearings",
     "no_returns",
     "open_log",
+    "sample_drive",
 ]

@@ -31,6 +31,7 @@ from __future__ import annotations
 import bisect
 import difflib
 import math
+import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -39,9 +40,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
+from rosbags import rosbag2
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
 
 from viewatlas.config import require_non_negative
 from viewatlas.contracts import View
@@ -50,7 +53,7 @@ from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
 from viewatlas.sim.contracts import ReplayContext, Scan
 from viewatlas.sim.pose import Pose
-from viewatlas_plugins.carmen import between, no_returns
+from viewatlas_plugins.carmen import between, no_returns, sample_drive
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 """The message type of ``scan_topic``."""
@@ -144,7 +147,7 @@ class RosBag:
     """
 
     Options: ClassVar[type] = RosbagOptions
-    capabilities: ClassVar[tuple[str, ...]] = ()
+    capabilities: ClassVar[tuple[str, ...]] = ("sample",)
 
     def __init__(self, options: RosbagOptions, context: ReplayContext) -> None:
         if require_non_negative("replay 'rosbag'", "max_range", options.max_range) == 0:
@@ -162,6 +165,60 @@ class RosBag:
     def skipped(self) -> int:
         """How many malformed messages (scans, odometry or reference poses) were skipped."""
         return self._skipped
+
+    @staticmethod
+    def write_sample(directory: Path, *, malformed: bool = False) -> Path:
+        """Write a small ROS 2 bag (sqlite3) for the conformance kit and return its path.
+
+        It holds the drive of ``carmen``'s sample log (:func:`~viewatlas_plugins.carmen.
+        sample_drive`): :data:`~viewatlas_plugins.carmen.SAMPLE_SCANS` ``LaserScan`` messages
+        on ``/scan`` with a few no-return readings (81.91 beyond ``range_max``, and NaN), an
+        ``Odometry`` message on ``/odom`` at each scan's stamp and the true pose as a
+        ``PoseStamped`` on ``/ground_truth`` (read when ``reference_topic`` names it). With
+        ``malformed``, the scan message in the middle holds bytes that do not deserialize, so
+        that the bag has exactly one malformed message.
+
+        Args:
+            directory: an existing directory; the bag is the directory ``sample-bag`` (or
+                ``sample-malformed-bag``) in it, replaced if it exists.
+            malformed: corrupt one scan message in the middle.
+        """
+        path = directory / ("sample-malformed-bag" if malformed else "sample-bag")
+        if path.exists():
+            shutil.rmtree(path)
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        drive = sample_drive()
+        with rosbag2.Writer(path, version=9) as writer:
+            scan = writer.add_connection("/scan", LASER_SCAN, typestore=store)
+            odom = writer.add_connection("/odom", ODOMETRY, typestore=store)
+            truth = writer.add_connection("/ground_truth", POSE_STAMPED, typestore=store)
+            for k, (true_pose, odometry_pose, readings, seconds) in enumerate(drive):
+                stamp = round(seconds * _NS)
+                header = _sample_header(store, stamp)
+                writer.write(
+                    odom,
+                    stamp,
+                    store.serialize_cdr(_sample_odometry(store, header, odometry_pose), ODOMETRY),
+                )
+                pose = store.types[POSE_STAMPED](header=header, pose=_sample_pose(store, true_pose))
+                writer.write(truth, stamp, store.serialize_cdr(pose, POSE_STAMPED))
+                if malformed and k == len(drive) // 2:
+                    writer.write(scan, stamp, b"\x00\x01\x00\x00\x07")
+                    continue
+                message = store.types[LASER_SCAN](
+                    header=header,
+                    angle_min=-0.5 * math.pi,
+                    angle_max=-0.5 * math.pi + (len(readings) - 1) * (math.pi / len(readings)),
+                    angle_increment=math.pi / len(readings),
+                    time_increment=0.0,
+                    scan_time=0.0,
+                    range_min=0.0,
+                    range_max=81.9,  # the SICK of the Intel log: its no-return 81.91 is beyond
+                    ranges=np.asarray(readings, dtype=np.float32),
+                    intensities=np.zeros(0, dtype=np.float32),
+                )
+                writer.write(scan, stamp, store.serialize_cdr(message, LASER_SCAN))
+        return path
 
     @property
     def scans_without_odometry(self) -> int:
@@ -305,6 +362,39 @@ class RosBag:
         self._skipped += 1
 
 
+def _sample_header(store: Typestore, stamp: int) -> Any:
+    t = store.types
+    time = t["builtin_interfaces/msg/Time"](sec=stamp // _NS, nanosec=stamp % _NS)
+    return t["std_msgs/msg/Header"](stamp=time, frame_id="base_link")
+
+
+def _sample_pose(store: Typestore, pose: tuple[float, float, float]) -> Any:
+    t = store.types
+    x, y, yaw = pose
+    return t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        orientation=t["geometry_msgs/msg/Quaternion"](
+            x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)
+        ),
+    )
+
+
+def _sample_odometry(store: Typestore, header: Any, pose: tuple[float, float, float]) -> Any:
+    t = store.types
+    still = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    return t[ODOMETRY](
+        header=header,
+        child_frame_id="base_link",
+        pose=t["geometry_msgs/msg/PoseWithCovariance"](
+            pose=_sample_pose(store, pose), covariance=np.zeros(36)
+        ),
+        twist=t["geometry_msgs/msg/TwistWithCovariance"](
+            twist=t["geometry_msgs/msg/Twist"](linear=still, angular=still),
+            covariance=np.zeros(36),
+        ),
+    )
+
+
 def _deserialize(reader: AnyReader, raw: bytes, msgtype: str) -> Any:
     try:
         return reader.deserialize(raw, msgtype)
@@ -343,6 +433,7 @@ def viewatlas_register_replay(registry: Registry) -> None:
         RosBag,
         options=RosbagOptions,
         summary="ROS 1 and ROS 2 bags (sensor_msgs/LaserScan, nav_msgs/Odometry)",
+        capabilities=RosBag.capabilities,
     )
 
 

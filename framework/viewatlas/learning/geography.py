@@ -20,6 +20,7 @@ name; :meth:`GTModel.resolve` turns it into the RVs under it.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -90,8 +91,6 @@ class RouteAnswer:
 
     def to_dict(self) -> dict[str, Any]:
         """The answer as JSON-compatible data (turns in degrees)."""
-        import math
-
         return {
             "cost": self.cost,
             "neighbourhoods": list(self.neighbourhoods),

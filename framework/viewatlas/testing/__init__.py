@@ -8,10 +8,11 @@ ways in:
   of each slot: the sensor checks (``check_sensor_*``, on a sensor built with
   :func:`make_sensor`), the view-encoder checks (``check_encoder_*``), the heavy-change checks
   (``check_heavy_change_*``), the inverse-memory checks (``check_memory_*``) and the
-  loop-filter checks (``check_filter_*``). The helpers that build what the last four take live
-  in their modules: :mod:`~viewatlas.testing.encoder_checks`,
-  :mod:`~viewatlas.testing.heavy_change_checks`, :mod:`~viewatlas.testing.memory_checks` and
-  :mod:`~viewatlas.testing.filter_checks`;
+  loop-filter checks (``check_filter_*``), and the replay-source checks (``check_replay_*``,
+  on a source built with :func:`make_replay`). The helpers that build what the encoder,
+  heavy-change, memory and filter checks take live in their modules:
+  :mod:`~viewatlas.testing.encoder_checks`, :mod:`~viewatlas.testing.heavy_change_checks`,
+  :mod:`~viewatlas.testing.memory_checks` and :mod:`~viewatlas.testing.filter_checks`;
 - :func:`check_plugin` runs every check for the slots a plugin fills and returns a
   :class:`CheckReport` (passed, failed with the message, skipped with the reason);
 - :func:`parametrize_with_checks` turns them into one pytest test per (plugin, check).
@@ -88,6 +89,14 @@ from viewatlas.testing.memory_checks import (
     check_memory_zero_command,
 )
 from viewatlas.testing.pytest_helpers import PluginCheck, parametrize_with_checks
+from viewatlas.testing.replay_checks import (
+    check_replay_contract,
+    check_replay_malformed,
+    check_replay_missing_file,
+    check_replay_repeatable,
+    check_replay_scans,
+    make_replay,
+)
 from viewatlas.testing.report import CheckReport, CheckResult, check_plugin, run_cli
 from viewatlas.testing.sensor_checks import (
     check_sensor_batch_matches_single,
@@ -153,6 +162,11 @@ __all__ = [
     "check_options",
     "check_plugin",
     "check_registration",
+    "check_replay_contract",
+    "check_replay_malformed",
+    "check_replay_missing_file",
+    "check_replay_repeatable",
+    "check_replay_scans",
     "check_sensor_batch_matches_single",
     "check_sensor_bearings_increasing",
     "check_sensor_builds",
@@ -166,6 +180,7 @@ __all__ = [
     "check_sensor_view_shape_and_dtype",
     "check_sensor_views_stay_unchanged",
     "make_context",
+    "make_replay",
     "make_sensor",
     "parametrize_with_checks",
     "registered_implementations",

@@ -353,6 +353,7 @@ SLOT_CHECK_MODULES: dict[str, str] = {
 SLOT_CHECK_MODULES["loop_filters"] = "viewatlas.testing.filter_checks"
 SLOT_CHECK_MODULES["inverse_memory"] = "viewatlas.testing.memory_checks"
 SLOT_CHECK_MODULES["heavy_change"] = "viewatlas.testing.heavy_change_checks"
+SLOT_CHECK_MODULES["replay"] = "viewatlas.testing.replay_checks"
 
 KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
     "sensor": frozenset({"pose", "batch", "deterministic"}),
@@ -360,6 +361,7 @@ KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
     "heavy_change": frozenset({"symmetric"}),
     "inverse_memory": frozenset({"deterministic"}),
     "loop_filters": frozenset({"needs-compass", "heading-filter", "needs-oracle"}),
+    "replay": frozenset({"sample"}),
 }
 """The capabilities the kit reads, per slot: a declared one close to these is likely a typo."""
 
