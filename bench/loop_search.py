@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     config = load_config(None, ["observers.use=[]"])
     session = Session(config, PluginHost(), load_world("paper"))
-    parts = build_components(config, session.host, session, None)
+    parts = build_components(config, session.host, session.limits, None)
     rng = np.random.default_rng(0)
     parts.memory.train(collect_pairs(session, parts.encoder, 1000, rng))
     columns = parts.encoder.encode(session.sense()).descriptors.shape[1]
@@ -89,8 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        for size, ms in timings.items():
-            print(f"{size:>7} views: {ms:8.3f} ms per search")
+        for views, ms in timings.items():
+            print(f"{views:>7} views: {ms:8.3f} ms per search")
         print(f"bytes per view: {bytes_per_view:.0f}")
     return 0
 

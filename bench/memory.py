@@ -180,7 +180,12 @@ def measure(overrides: Sequence[str], quiet: bool) -> dict[str, Any]:
     accept["tr_accept_true"], accept["tr_accept_true_estimated"] = acceptance(memory, held)
     for name, offset in offsets.items():
         pairs = collect_offset_pairs(
-            session, encoder, TR_PAIRS, rng_for(seed, "bench-memory", name), **offset
+            session,
+            encoder,
+            TR_PAIRS,
+            rng_for(seed, "bench-memory", name),
+            sideways=offset.get("sideways", 0.0),
+            heading_deg=offset.get("heading_deg", 0.0),
         )
         accept[f"tr_accept_{name}"], accept[f"tr_accept_{name}_estimated"] = acceptance(
             memory, pairs
