@@ -76,3 +76,24 @@ def write_run_info(
     }
     run_path = write_json(out_dir / RUN_FILE, info)
     return [config_path, run_path]
+
+
+def describe_plugins(host: PluginHost, names: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+    """The plugins of a run, per slot: for each chosen name its plugin, module, distribution
+    and version (what ``run.json`` and model files record)."""
+    described: dict[str, Any] = {}
+    for slot, chosen in names.items():
+        entries = []
+        for name in chosen:
+            impl = host.implementation(slot, name)
+            entries.append(
+                {
+                    "name": name,
+                    "plugin": impl.provenance.plugin,
+                    "module": impl.module,
+                    "distribution": impl.provenance.distribution,
+                    "version": impl.provenance.version,
+                }
+            )
+        described[slot] = entries
+    return described

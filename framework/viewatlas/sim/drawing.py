@@ -133,6 +133,52 @@ def _draw_world(ax: Axes, world: World, *, routes: bool) -> None:
     ax.set_ylabel("y (world units)")
 
 
+def _draw_links(ax: Axes, links: ArrayLike, width: float) -> None:
+    """The links, ``(k, 4)`` rows ``x0, y0, x1, y1`` from exit RV to entrance RV, dotted."""
+    segments = np.asarray(links, dtype=np.float64).reshape(-1, 4)
+    ax.add_collection(
+        LineCollection(
+            [((a, b), (c, d)) for a, b, c, d in segments],
+            colors="#000000",
+            linewidths=width,
+            linestyles=":",
+            zorder=4,
+            label="links",
+        )
+    )
+
+
+def _draw_reference_views(
+    ax: Axes,
+    reference_views: ArrayLike,
+    neighbourhoods: ArrayLike | None,
+    arrow: float,
+    width: float,
+    dot: float,
+) -> None:
+    """The RVs' poses as arrows of length ``arrow``, coloured by neighbourhood."""
+    rv = np.asarray(reference_views, dtype=np.float64).reshape(-1, 3)
+    groups = (
+        np.zeros(len(rv), dtype=np.int64)
+        if neighbourhoods is None
+        else np.asarray(neighbourhoods, dtype=np.int64)
+    )
+    colours = group_colours(groups)
+    ax.quiver(
+        rv[:, 0],
+        rv[:, 1],
+        arrow * np.cos(rv[:, 2]),
+        arrow * np.sin(rv[:, 2]),
+        color=colours,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        width=width,
+        zorder=5,
+    )
+    ax.scatter(rv[:, 0], rv[:, 1], s=dot, c=colours, zorder=5)
+
+
 def supervisor_figure(
     world: World,
     pose: Pose,
@@ -190,38 +236,9 @@ def supervisor_figure(
             label="trajectory",
         )
     if links is not None:
-        segments = np.asarray(links, dtype=np.float64).reshape(-1, 4)
-        ax.add_collection(
-            LineCollection(
-                [((a, b), (c, d)) for a, b, c, d in segments],
-                colors="#000000",
-                linewidths=0.8,
-                linestyles=":",
-                zorder=4,
-                label="links",
-            )
-        )
+        _draw_links(ax, links, 0.8)
     if reference_views is not None:
-        rv = np.asarray(reference_views, dtype=np.float64).reshape(-1, 3)
-        groups = (
-            np.zeros(len(rv), dtype=np.int64)
-            if neighbourhoods is None
-            else np.asarray(neighbourhoods, dtype=np.int64)
-        )
-        arrow = 0.015 * size
-        ax.quiver(
-            rv[:, 0],
-            rv[:, 1],
-            arrow * np.cos(rv[:, 2]),
-            arrow * np.sin(rv[:, 2]),
-            color=group_colours(groups),
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.004,
-            zorder=5,
-        )
-        ax.scatter(rv[:, 0], rv[:, 1], s=9.0, c=group_colours(groups), zorder=5)
+        _draw_reference_views(ax, reference_views, neighbourhoods, 0.015 * size, 0.004, 9.0)
     if view is not None:
         origin = (pose.x, pose.y)
         hits, misses = beam_ends(pose, view)
@@ -314,38 +331,9 @@ def trajectory_figure(
     ax.plot(track[:, 0], track[:, 1], "-", color="#9a9a9a", linewidth=0.7, label="reference")
     span = float(np.nanmax(np.ptp(track[:, :2], axis=0))) if len(track) else 1.0
     if links is not None:
-        segments = np.asarray(links, dtype=np.float64).reshape(-1, 4)
-        ax.add_collection(
-            LineCollection(
-                [((a, b), (c, d)) for a, b, c, d in segments],
-                colors="#000000",
-                linewidths=0.6,
-                linestyles=":",
-                zorder=4,
-            )
-        )
+        _draw_links(ax, links, 0.6)
     if reference_views is not None:
-        rv = np.asarray(reference_views, dtype=np.float64).reshape(-1, 3)
-        groups = (
-            np.zeros(len(rv), dtype=np.int64)
-            if neighbourhoods is None
-            else np.asarray(neighbourhoods, dtype=np.int64)
-        )
-        arrow = 0.012 * span
-        colours = group_colours(groups)
-        ax.quiver(
-            rv[:, 0],
-            rv[:, 1],
-            arrow * np.cos(rv[:, 2]),
-            arrow * np.sin(rv[:, 2]),
-            color=colours,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.003,
-            zorder=5,
-        )
-        ax.scatter(rv[:, 0], rv[:, 1], s=6.0, c=colours, zorder=5)
+        _draw_reference_views(ax, reference_views, neighbourhoods, 0.012 * span, 0.003, 6.0)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, reference frame)")
     ax.set_ylabel("y (m)")

@@ -39,7 +39,7 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runinfo import resolved_config, write_run_info
+from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
 from viewatlas.seeding import rng_for
 from viewatlas.sim.drivers import Driver, LoopDriver, RandomDriver, make_driver
 from viewatlas.sim.evaluation import GroundTruth, Thresholds
@@ -61,6 +61,17 @@ class Components:
     memory: InverseMemory
     filters: list[LoopFilter]
     names: dict[str, list[str]]
+
+    def make_learner(self, options: LearnerOptions) -> Learner:
+        """A learner of these components."""
+        return Learner(
+            self.encoder,
+            self.heavy_change,
+            self.memory,
+            self.filters,
+            options,
+            self.reference_test,
+        )
 
 
 def build_components(
@@ -143,10 +154,7 @@ class LearnRun:
         self.session.view_sensed.connect(self.truth.on_view_sensed)
         self.components = build_components(config, self.host, self.session.limits, self.truth)
         options = LearnerOptions(**config.data["learner"])
-        c = self.components
-        self.learner = Learner(
-            c.encoder, c.heavy_change, c.memory, c.filters, options, c.reference_test
-        )
+        self.learner = self.components.make_learner(options)
         self.truth.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
@@ -282,22 +290,10 @@ class LearnRun:
 
     def plugins(self) -> dict[str, Any]:
         """Every plugin used, per slot, with its distribution and version."""
-        described = self.session.describe_plugins()
-        for slot, names in self.components.names.items():
-            entries = []
-            for name in names:
-                impl = self.host.implementation(slot, name)
-                entries.append(
-                    {
-                        "name": name,
-                        "plugin": impl.provenance.plugin,
-                        "module": impl.module,
-                        "distribution": impl.provenance.distribution,
-                        "version": impl.provenance.version,
-                    }
-                )
-            described[slot] = entries
-        return described
+        return {
+            **self.session.describe_plugins(),
+            **describe_plugins(self.host, self.components.names),
+        }
 
     def save_model(self) -> Path:
         """Write ``model.json`` atomically (the state before the localisation lap)."""

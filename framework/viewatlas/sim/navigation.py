@@ -27,7 +27,7 @@ from viewatlas.contracts import Command, LoopFilterContext
 from viewatlas.errors import ConfigError, UserError
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GTModel, gt_model
-from viewatlas.learning.learner import Learner, LearnerOptions
+from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
 from viewatlas.runinfo import write_run_info
@@ -126,14 +126,7 @@ class NavigationRun:
             options = LearnerOptions(**config.data["learner"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"the model's memory or learner options are corrupt: {exc}.") from None
-        self.learner = Learner(
-            components.encoder,
-            components.heavy_change,
-            components.memory,
-            components.filters,
-            options,
-            components.reference_test,
-        )
+        self.learner = components.make_learner(options)
         try:
             self.learner.load_state(self.model.learner)
         except (KeyError, TypeError, ValueError) as exc:

@@ -40,7 +40,7 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runinfo import resolved_config, write_run_info
+from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
 from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
 from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
 from viewatlas.sim.learn_run import build_components
@@ -261,14 +261,7 @@ class ReplayRun:
         self._train(codes, commands, int(recorded["held_out_every"]))
         self.seconds["train"] = time.perf_counter() - started
         options = LearnerOptions(**self.config.data["learner"])
-        self.learner = Learner(
-            components.encoder,
-            components.heavy_change,
-            components.memory,
-            components.filters,
-            options,
-            components.reference_test,
-        )
+        self.learner = components.make_learner(options)
         self.truth.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
@@ -333,23 +326,7 @@ class ReplayRun:
 
     def plugins(self) -> dict[str, Any]:
         """Every plugin used, per slot, with its distribution and version."""
-        described: dict[str, Any] = {}
-        names = {**self.components.names, "replay": [self.format]}
-        for slot, chosen in names.items():
-            entries = []
-            for name in chosen:
-                impl = self.host.implementation(slot, name)
-                entries.append(
-                    {
-                        "name": name,
-                        "plugin": impl.provenance.plugin,
-                        "module": impl.module,
-                        "distribution": impl.provenance.distribution,
-                        "version": impl.provenance.version,
-                    }
-                )
-            described[slot] = entries
-        return described
+        return describe_plugins(self.host, {**self.components.names, "replay": [self.format]})
 
     def write(self) -> list[Path]:
         """Write the model, the statistics, ``replay.png``, ``atlas.png``, ``range.png``,

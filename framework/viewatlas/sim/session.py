@@ -17,6 +17,7 @@ from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, View
 from viewatlas.errors import ConfigError
 from viewatlas.host import PluginHost
+from viewatlas.runinfo import describe_plugins
 from viewatlas.seeding import rng_for
 from viewatlas.sim.compass import Compass
 from viewatlas.sim.contracts import Observer, Sensor, SensorContext
@@ -157,19 +158,4 @@ class Session:
 
     def describe_plugins(self) -> dict[str, Any]:
         """The plugins of this run per slot: name, plugin, distribution and version."""
-        out: dict[str, Any] = {}
-        for slot, names in self.plugins.items():
-            entries = []
-            for name in names:
-                impl = self.host.implementation(slot, name)
-                entries.append(
-                    {
-                        "name": name,
-                        "plugin": impl.provenance.plugin,
-                        "module": impl.module,
-                        "distribution": impl.provenance.distribution,
-                        "version": impl.provenance.version,
-                    }
-                )
-            out[slot] = entries
-        return out
+        return describe_plugins(self.host, self.plugins)
