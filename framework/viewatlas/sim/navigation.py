@@ -196,11 +196,13 @@ class NavigationRun:
         count = len(self.learner.atlas.views)
         if count < 2:
             raise UserError("the model has fewer than two RVs: there is nowhere to navigate.")
-        # Draw until G has a route from the start RV to the goal: an RV no transition leads
-        # to (the first views of a drive, say) is no test of navigation.
+        # Draw until the start is outside the goal and G has a route from it to the goal: an
+        # RV no transition leads to (the first views of a drive, say) is no test of navigation.
         for _ in range(MAX_DRAWS):
             start = int(rng.integers(count))
             name, goal = self._goal(start, rng)
+            if start in goal:
+                continue
             planned = self.gt.route_views([start], goal)
             if planned is not None:
                 break
