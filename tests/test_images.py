@@ -208,3 +208,16 @@ def test_observer_options_switch_beams_and_trajectory_off(
 def test_observer_rejects_a_bad_dpi(box_world: World, host: PluginHost) -> None:
     with pytest.raises(ConfigError, match="observer 'images': option 'dpi' must be a positive"):
         make_session(box_world, host, "observers.images.dpi=0")
+
+
+def test_a_large_atlas_is_drawn_by_its_largest_neighbourhoods(tmp_path: Path) -> None:
+    import networkx as nx
+
+    from viewatlas.sim.drawing import ATLAS_DRAWN, atlas_figure, save_figure
+
+    graph = nx.DiGraph()
+    graph.add_edges_from((i, i + 1) for i in range(ATLAS_DRAWN + 200))
+    sizes = {n: 1 + n % 7 for n in graph.nodes}
+    fig = atlas_figure(graph, sizes, title="big")
+    assert f"the {ATLAS_DRAWN} largest of {ATLAS_DRAWN + 201}" in fig.axes[0].get_title()
+    assert save_figure(fig, tmp_path / "atlas.png").stat().st_size > 10_000

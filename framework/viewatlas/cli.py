@@ -204,31 +204,27 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
-    if args.command == "plugins":
-        return _cmd_plugins(args, out)
-    if args.command == "render":
-        return _cmd_render(args, out)
-    if args.command == "drive":
-        return _cmd_drive(args, out)
-    if args.command == "learn":
-        return _cmd_learn(args, out)
-    if args.command == "world":
-        return _cmd_world(args, out)
-    if args.command == "atlas":
-        return _cmd_atlas(args, out)
-    if args.command == "region":
-        return _cmd_region(args, out)
-    if args.command == "route":
-        return _cmd_route(args, out)
-    if args.command == "navigate":
-        return _cmd_navigate(args, out)
-    if args.command == "replay":
-        return _cmd_replay(args, out)
-    if args.command == "check-plugin":
-        from viewatlas.testing import run_cli
+    # argparse rejects unknown commands, so every name here has a handler.
+    handlers = {
+        "plugins": _cmd_plugins,
+        "render": _cmd_render,
+        "drive": _cmd_drive,
+        "learn": _cmd_learn,
+        "world": _cmd_world,
+        "atlas": _cmd_atlas,
+        "region": _cmd_region,
+        "route": _cmd_route,
+        "navigate": _cmd_navigate,
+        "replay": _cmd_replay,
+        "check-plugin": _cmd_check_plugin,
+    }
+    return handlers[args.command](args, out)
 
-        return run_cli(args.name, out)
-    raise AssertionError(args.command)  # argparse rejects unknown commands
+
+def _cmd_check_plugin(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.testing import run_cli
+
+    return run_cli(args.name, out)
 
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:

@@ -201,12 +201,19 @@ class Learner:
         Raises:
             RuntimeError: :meth:`start` was not called first.
         """
+        return self.process_code(command, self.encoder.encode(view))
+
+    def process_code(self, command: Command, code: Code) -> StepOutcome:
+        """:meth:`process` for a view already encoded (by this learner's encoder).
+
+        Raises:
+            RuntimeError: :meth:`start` was not called first.
+        """
         if not self.started or self._previous is None:
             raise RuntimeError("call start() with the first view before process()")
         self.step += 1
         self._cv_view = None
         self._trail.append(command)
-        code = self.encoder.encode(view)
         heavy = self._heavy_change(code)
         if self.frozen:
             outcome = self._localise_frozen(code, heavy)

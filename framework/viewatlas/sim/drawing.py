@@ -349,16 +349,28 @@ def group_colours(groups: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(palette(golden), dtype=np.float64).reshape(-1, 4)
 
 
+ATLAS_DRAWN = 400
+"""The most neighbourhoods :func:`atlas_figure` draws."""
+
+
 def atlas_figure(
     graph: nx.DiGraph, sizes: Mapping[int, int], *, title: str = "", dpi: float = 100.0
 ) -> Figure:
     """The atlas as the robot knows it: neighbourhoods as nodes (area by their number of
     RVs, coloured as in :func:`supervisor_figure`), links as arrows from exit to entrance.
 
-    The layout is a force-directed one (seeded): the atlas has no coordinates.
+    The layout is a force-directed one (seeded): the atlas has no coordinates. An atlas of
+    more than :data:`ATLAS_DRAWN` neighbourhoods (a recorded log's, say) is drawn by its
+    largest ones, as the title says: beyond that a drawing is unreadable, and networkx's
+    layout of a large graph needs scipy, which viewatlas does not depend on.
     """
     fig, _ = _new_figure((6.0, 6.0), dpi)
     ax = fig.add_subplot()
+    total = graph.number_of_nodes()
+    if total > ATLAS_DRAWN:
+        largest = sorted(graph.nodes, key=lambda n: (-sizes.get(n, 1), n))[:ATLAS_DRAWN]
+        graph = graph.subgraph(largest)
+        title = f"{title or 'ATLAS'} (the {ATLAS_DRAWN} largest of {total} neighbourhoods)"
     nodes = sorted(graph.nodes)
     if nodes:
         layout = nx.spring_layout(graph.to_undirected(), seed=0)

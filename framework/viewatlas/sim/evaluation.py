@@ -39,26 +39,28 @@ class Thresholds:
         return cls(fraction * size, math.radians(heading_deg))
 
 
-@dataclass
-class GroundTruth:
-    """Records the flow's true poses and judges the learner's events by them."""
+@dataclass(kw_only=True)
+class EventJudge:
+    """Judges the learner's loop closures and merges by the reference poses of the flow.
 
-    thresholds: Thresholds
-    size: float
-    poses: dict[int, Pose] = field(default_factory=dict)
+    It keeps, from the learner's signals, the step at which each RV was read and the RVs of
+    each neighbourhood. Subclasses say when two steps show the same place (:meth:`same_place`)
+    and when two sets of RVs meet (:meth:`sets_meet`): the simulator's true poses, or a
+    recorded log's reference trajectory.
+    """
+
     rv_step: dict[int, int] = field(default_factory=dict)
     members: dict[int, list[int]] = field(default_factory=dict)
     closures: list[tuple[int, int, bool]] = field(default_factory=list)
     merges: list[tuple[int, int, bool]] = field(default_factory=list)
-    localisations: list[tuple[int, int | None, bool]] = field(default_factory=list)
-    measuring_localisation: bool = False
-    oracle_calls: int = 0
 
-    # -- recording --------------------------------------------------------------------
+    def same_place(self, step_a: int, step_b: int) -> bool:
+        """Whether the reference poses at two steps of the flow show the same place."""
+        raise NotImplementedError
 
-    def on_view_sensed(self, event: ViewSensed) -> None:
-        """Record the true pose of the view read at ``event.step``."""
-        self.poses[event.step] = event.pose
+    def sets_meet(self, a: list[int], b: list[int]) -> bool:
+        """Whether an RV of ``a`` and one of ``b`` show the same place."""
+        raise NotImplementedError
 
     def connect(self, learner: Learner) -> None:
         """Listen to the learner's signals."""
@@ -66,14 +68,6 @@ class GroundTruth:
         learner.loop_closed.connect(self._on_loop_closed)
         learner.neighbourhoods_merged.connect(self._on_merged)
         learner.localised.connect(self._on_localised)
-
-    def adopt(self, learner: Learner) -> None:
-        """Take the RVs and neighbourhoods of a learner restored from a model file."""
-        atlas = learner.atlas
-        for n in atlas:
-            self.members[n.id] = list(n.views)
-            for vid in n.views:
-                self.rv_step[vid] = atlas.views.step_of(vid)
 
     def _on_view_added(self, event: ViewAdded) -> None:
         self.rv_step[event.view] = event.step
@@ -86,9 +80,38 @@ class GroundTruth:
     def _on_merged(self, event: NeighbourhoodsMerged) -> None:
         kept = self.members.get(event.kept, [])
         removed = self.members.pop(event.removed, [])
-        correct = self._sets_meet(kept, removed)
+        correct = self.sets_meet(kept, removed)
         self.merges.append((event.kept, event.removed, correct))
         self.members[event.kept] = kept + removed
+
+    def _on_localised(self, event: Localised) -> None:
+        """Subclasses that measure localisation override this."""
+
+
+@dataclass
+class GroundTruth(EventJudge):
+    """Records the flow's true poses and judges the learner's events by them."""
+
+    thresholds: Thresholds
+    size: float
+    poses: dict[int, Pose] = field(default_factory=dict)
+    localisations: list[tuple[int, int | None, bool]] = field(default_factory=list)
+    measuring_localisation: bool = False
+    oracle_calls: int = 0
+
+    # -- recording --------------------------------------------------------------------
+
+    def on_view_sensed(self, event: ViewSensed) -> None:
+        """Record the true pose of the view read at ``event.step``."""
+        self.poses[event.step] = event.pose
+
+    def adopt(self, learner: Learner) -> None:
+        """Take the RVs and neighbourhoods of a learner restored from a model file."""
+        atlas = learner.atlas
+        for n in atlas:
+            self.members[n.id] = list(n.views)
+            for vid in n.views:
+                self.rv_step[vid] = atlas.views.step_of(vid)
 
     def _on_localised(self, event: Localised) -> None:
         if not self.measuring_localisation:
@@ -114,7 +137,7 @@ class GroundTruth:
     def _array(self, views: list[int]) -> NDArray[np.float64]:
         return np.array([self.poses[self.rv_step[v]].as_array() for v in views])
 
-    def _sets_meet(self, a: list[int], b: list[int]) -> bool:
+    def sets_meet(self, a: list[int], b: list[int]) -> bool:
         if not a or not b:
             return False
         pa, pb = self._array(a), self._array(b)

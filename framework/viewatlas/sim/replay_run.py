@@ -35,7 +35,7 @@ from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, CommandPair
 from viewatlas.errors import LogError
 from viewatlas.host import PluginHost
-from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
+from viewatlas.learning.events import Localised
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, save_model
@@ -43,6 +43,7 @@ from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
 from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
 from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
+from viewatlas.sim.evaluation import EventJudge
 from viewatlas.sim.learn_run import build_components
 from viewatlas.sim.training import memory_error
 
@@ -68,7 +69,7 @@ def log_limits(commands: Sequence[Command], quantile: float, margin: float) -> C
 
 
 @dataclass
-class ReplayTruth:
+class ReplayTruth(EventJudge):
     """Judges the learner's events by the log's reference poses (the evaluator's side).
 
     Args:
@@ -82,10 +83,6 @@ class ReplayTruth:
     distance: float
     heading: float
     revisit_gap: int
-    rv_step: dict[int, int] = field(default_factory=dict)
-    closures: list[tuple[int, int, bool]] = field(default_factory=list)
-    merges: list[tuple[int, int, bool]] = field(default_factory=list)
-    members: dict[int, list[int]] = field(default_factory=dict)
     recalled: dict[int, bool] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -114,32 +111,18 @@ class ReplayTruth:
         """Whether the reference poses of two scans show the same place."""
         return bool(self._near(self.poses[[step_a]], self.poses[[step_b]])[0, 0])
 
-    def connect(self, learner: Learner) -> None:
-        """Listen to the learner's signals."""
-        self._learner = learner
-        learner.view_added.connect(self._on_view_added)
-        learner.loop_closed.connect(self._on_loop_closed)
-        learner.neighbourhoods_merged.connect(self._on_merged)
-        learner.localised.connect(self._on_localised)
-
-    def _on_view_added(self, event: ViewAdded) -> None:
-        self.rv_step[event.view] = event.step
-        self.members.setdefault(event.neighbourhood, []).append(event.view)
-
-    def _on_loop_closed(self, event: LoopClosed) -> None:
-        correct = self.same_place(event.step, self.rv_step[event.view])
-        self.closures.append((event.step, event.view, correct))
-
-    def _on_merged(self, event: NeighbourhoodsMerged) -> None:
-        kept = self.members.get(event.kept, [])
-        removed = self.members.pop(event.removed, [])
-        steps_a = [self.rv_step[v] for v in kept]
-        steps_b = [self.rv_step[v] for v in removed]
-        correct = bool(
+    def sets_meet(self, a: list[int], b: list[int]) -> bool:
+        """Whether an RV of ``a`` and one of ``b`` show the same place."""
+        steps_a = [self.rv_step[v] for v in a]
+        steps_b = [self.rv_step[v] for v in b]
+        return bool(
             steps_a and steps_b and self._near(self.poses[steps_a], self.poses[steps_b]).any()
         )
-        self.merges.append((event.kept, event.removed, correct))
-        self.members[event.kept] = kept + removed
+
+    def connect(self, learner: Learner) -> None:
+        """Listen to the learner's signals (revisits need its atlas)."""
+        self._learner = learner
+        super().connect(learner)
 
     def _on_localised(self, event: Localised) -> None:
         step = event.step
@@ -271,8 +254,9 @@ class ReplayRun:
         with tqdm(
             total=len(self.scans) - 1, unit="scan", desc="learning", disable=not self.progress
         ) as bar:
-            for k, (scan, command) in enumerate(zip(self.scans[1:], commands, strict=True), 1):
-                self.learner.process(command, scan.view)
+            # The codes of the memory's training serve the learner too: each scan is encoded once.
+            for k, (code, command) in enumerate(zip(codes[1:], commands, strict=True), 1):
+                self.learner.process_code(command, code)
                 if k % lap == 0:
                     self.statistics.end_lap()
                 bar.update(1)
