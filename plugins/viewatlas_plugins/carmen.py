@@ -4,8 +4,12 @@ It reads ``FLASER`` and ``ROBOTLASER1`` scans and ``ODOM`` lines, with the conve
 ``../shared/data/README.md`` (the Radish and Freiburg logs):
 
 - **Bearings.** ``FLASER`` carries no angles: its ``n`` readings span 180 degrees
-  counter-clockwise from -90 degrees, ``180 / n`` degrees apart. ``ROBOTLASER1`` gives its
-  start angle and angular resolution.
+  counter-clockwise from -90 degrees, either ``180 / n`` degrees apart (``half-open``: the
+  last beam at ``90 - 180 / n``) or ``180 / (n - 1)`` apart (``both-ends``: the last at 90).
+  The option ``flaser_convention`` names one; ``"auto"`` (the default) picks the one under
+  which consecutive scans agree best (:func:`viewatlas.sim.log_checks.weigh_bearings`) and
+  records the evidence in :attr:`CarmenLog.beam_evidence`. ``ROBOTLASER1`` gives its start
+  angle and angular resolution.
 - **No return.** Readings that are NaN, negative, or at or beyond ``max_range`` (the SICK
   logs write 81.83 or 81.91 for no return) become ``inf``. ``ROBOTLASER1`` also caps them at its
   own max range.
@@ -28,11 +32,12 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, TextIO
+from typing import ClassVar, Literal, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,7 +48,25 @@ from viewatlas.errors import ConfigError, LogError
 from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
 from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.sim.log_checks import (
+    BEAM_PAIRS,
+    BeamEvidence,
+    layout_spacing,
+    motion_pairs,
+    round_candidate,
+    weigh_bearings,
+)
 from viewatlas.sim.pose import Pose, wrap_angle
+
+FlaserConvention = Literal["auto", "half-open", "both-ends"]
+"""How ``FLASER`` bearings are laid out: chosen from the log's scans, or one of the two."""
+
+FLASER_CONVENTIONS: tuple[str, ...] = ("half-open", "both-ends")
+"""The bearing layouts a ``FLASER`` line may have (:func:`flaser_bearings`)."""
+
+EVIDENCE_MAX_SCANS = 2000
+"""With ``flaser_convention = "auto"``, the reader looks at most this many scans ahead for the
+:data:`~viewatlas.sim.log_checks.BEAM_PAIRS` pairs of scans its evidence needs."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,9 +76,14 @@ class CarmenOptions:
     Attributes:
         max_range: readings at or beyond this (metres) are no returns; the SICK logs write
             81.83 or 81.91 for no return, and real returns end below 40 m.
+        flaser_convention: the bearings of ``FLASER`` lines, which carry no angles:
+            ``"half-open"`` (``180 / n`` degrees apart), ``"both-ends"`` (``180 / (n - 1)``
+            apart, the last beam at +90 degrees) or ``"auto"``: the one under which the first
+            pairs of scans agree best, the other one only on clear evidence.
     """
 
     max_range: float = 40.0
+    flaser_convention: FlaserConvention = "auto"
 
 
 def compose(
@@ -84,9 +112,13 @@ def no_returns(readings: NDArray[np.float64], max_range: float) -> NDArray[np.fl
     return out
 
 
-def flaser_bearings(beams: int) -> NDArray[np.float64]:
-    """The FLASER convention: 180 degrees counter-clockwise from -90, ``180 / n`` apart."""
-    return -0.5 * math.pi + np.arange(beams, dtype=np.float64) * (math.pi / beams)
+def flaser_bearings(beams: int, convention: str = "half-open") -> NDArray[np.float64]:
+    """FLASER bearings: 180 degrees counter-clockwise from -90, ``180 / n`` apart
+    (``"half-open"``) or ``180 / (n - 1)`` apart, ending at +90 (``"both-ends"``)."""
+    if convention not in FLASER_CONVENTIONS:
+        raise ValueError(f"unknown FLASER convention {convention!r}")
+    step = math.pi / beams if convention == "half-open" or beams < 2 else math.pi / (beams - 1)
+    return -0.5 * math.pi + np.arange(beams, dtype=np.float64) * step
 
 
 SAMPLE_SCANS = 20
@@ -99,19 +131,28 @@ SAMPLE_NO_RETURN = 81.91
 """What a sample scan reads for no return, like the SICK logs."""
 
 
+SampleScan = tuple[tuple[float, float, float], tuple[float, float, float], list[float], float]
+"""One scan of a sample drive: ``(truth, odometry, readings, stamp)``."""
+
+
 def sample_drive(
     scans: int = SAMPLE_SCANS,
-) -> list[tuple[tuple[float, float, float], tuple[float, float, float], list[float], float]]:
+    *,
+    beams: int = SAMPLE_BEAMS,
+    convention: str = "half-open",
+    drift_deg: float = 0.5,
+) -> list[SampleScan]:
     """A drive through an empty 12 m x 8 m room, for the sample logs of the conformance kit.
 
     The robot drives a slow left arc. Each scan is ``(truth, odometry, readings, stamp)``:
-    the true pose, the odometry pose (the truth with a heading drift of 0.5 degrees per scan,
-    its position integrated with that heading), :data:`SAMPLE_BEAMS` readings (the distance to
-    the walls by the FLASER bearings, with two beams of each scan reading
+    the true pose, the odometry pose (the truth with a heading drift of ``drift_deg`` degrees
+    per scan, its position integrated with that heading), ``beams`` readings (the distance to
+    the walls by the FLASER bearings of ``convention``, with two beams of each scan reading
     :data:`SAMPLE_NO_RETURN` and, in every fifth scan, one reading NaN) and the time stamp.
+    The defaults give the conformance kit's sample; the tests vary them.
     """
     width, height = 12.0, 8.0
-    bearings = flaser_bearings(SAMPLE_BEAMS)
+    bearings = flaser_bearings(beams, convention)
     drive = []
     x, y, theta = 2.0, 2.0, 0.2
     ox, oy, otheta = x, y, theta
@@ -122,16 +163,39 @@ def sample_drive(
             tx = np.where(c > 0, (width - x) / c, np.where(c < 0, -x / c, np.inf))
             ty = np.where(s > 0, (height - y) / s, np.where(s < 0, -y / s, np.inf))
         readings = [float(v) for v in np.minimum(tx, ty)]
-        for beam in ((7 * k) % SAMPLE_BEAMS, (7 * k + 90) % SAMPLE_BEAMS):
+        for beam in ((7 * k) % beams, (7 * k + 90) % beams):
             readings[beam] = SAMPLE_NO_RETURN
         if k % 5 == 2:
-            readings[(11 * k) % SAMPLE_BEAMS] = math.nan
+            readings[(11 * k) % beams] = math.nan
         drive.append(((x, y, theta), (ox, oy, otheta), readings, 1000.0 + 0.1 * k))
         step, turn = 0.25, 0.05
         x, y, theta = x + step * math.cos(theta), y + step * math.sin(theta), theta + turn
-        otheta += turn + math.radians(0.5)
+        otheta += turn + math.radians(drift_deg)
         ox, oy = ox + step * math.cos(otheta), oy + step * math.sin(otheta)
     return drive
+
+
+def write_drive(path: Path, drive: list[SampleScan], *, malformed: bool = False) -> Path:
+    """Write a drive (:func:`sample_drive`, or one changed from it) as a raw CARMEN log.
+
+    Each scan becomes an ``ODOM`` line at its odometry pose, then a ``FLASER`` line with its
+    readings (``nan`` as such, others to the millimetre), its true pose as the reference, its
+    odometry pose and its stamp. With ``malformed``, the scan in the middle has a reading that
+    is not a number. Returns ``path``, replaced if it exists.
+    """
+    lines = ["# A sample log written by viewatlas_plugins.carmen for the conformance kit."]
+    for k, (truth, odometry, readings, stamp) in enumerate(drive):
+        values = " ".join("nan" if math.isnan(r) else f"{r:.3f}" for r in readings)
+        if malformed and k == len(drive) // 2:
+            values = "oops " + values.split(" ", 1)[1]
+        odom = " ".join(f"{v:.6f}" for v in odometry)
+        pose = " ".join(f"{v:.6f}" for v in truth)
+        lines.append(f"ODOM {odom} 0 0 0 {stamp:.3f} sample {stamp:.3f}")
+        lines.append(
+            f"FLASER {len(readings)} {values} {pose} {odom} {stamp:.3f} sample {stamp:.3f}"
+        )
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
 
 
 def open_log(path: Path) -> TextIO:
@@ -156,6 +220,48 @@ class _Malformed(Exception):
     """One line is malformed; the message says what is wrong."""
 
 
+_Parsed = tuple[
+    NDArray[np.float64], NDArray[np.float64] | None, float, Pose, tuple[float, float, float], float
+]
+"""A parsed scan line: ranges, bearings (``None`` for FLASER), max range, reference pose,
+odometry pose, stamp."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Record:
+    """One scan as parsed; ``bearings`` is ``None`` for a FLASER line (it carries none)."""
+
+    where: str
+    ranges: NDArray[np.float64]
+    bearings: NDArray[np.float64] | None
+    max_range: float
+    reference: Pose
+    increment: tuple[float, float, float]
+    stamp: float
+
+
+def _read_ahead(records: Iterator[_Record]) -> list[_Record]:
+    """The first records of a log: enough for the FLASER evidence's pairs of scans, at most
+    :data:`EVIDENCE_MAX_SCANS`."""
+    ahead: list[_Record] = []
+    block = 2 * BEAM_PAIRS
+    while len(ahead) < EVIDENCE_MAX_SCANS:
+        more = list(itertools.islice(records, min(block, EVIDENCE_MAX_SCANS - len(ahead))))
+        ahead += more
+        if len(more) < block:
+            break
+        usable = [r.bearings is None for r in ahead]
+        if len(motion_pairs([r.increment for r in ahead], usable)) >= BEAM_PAIRS:
+            break
+    return ahead
+
+
+def _stated(beams: int, convention: str) -> BeamEvidence:
+    """The record of a FLASER convention named in the config (no evidence measured)."""
+    spacing = layout_spacing({c: flaser_bearings(beams, c) for c in FLASER_CONVENTIONS})
+    return BeamEvidence(beams, spacing, convention, "option", round_candidate(spacing))
+
+
 class CarmenLog:
     """Reads a CARMEN log scan by scan (see the module docstring for the conventions).
 
@@ -164,7 +270,8 @@ class CarmenLog:
         context: the log's path and whether to skip malformed lines.
 
     Raises:
-        ConfigError: an option is not a finite positive number.
+        ConfigError: ``max_range`` is not a finite positive number, or ``flaser_convention``
+            is not one of ``auto``, ``half-open`` and ``both-ends``.
     """
 
     Options: ClassVar[type] = CarmenOptions
@@ -173,10 +280,18 @@ class CarmenLog:
     def __init__(self, options: CarmenOptions, context: ReplayContext) -> None:
         if require_non_negative("replay 'carmen'", "max_range", options.max_range) == 0:
             raise ConfigError("replay 'carmen': option 'max_range' must be > 0, not 0.")
+        if options.flaser_convention not in ("auto", *FLASER_CONVENTIONS):
+            raise ConfigError(
+                "replay 'carmen': option 'flaser_convention' must be 'auto', 'half-open' or "
+                f"'both-ends', not {options.flaser_convention!r}."
+            )
         self.options = options
         self.path = Path(context.path)
         self.skip_bad = context.skip_bad
         self._skipped = 0
+        self.beam_evidence: BeamEvidence | None = None
+        """How the ``FLASER`` bearings were chosen (set while :meth:`scans` reads), or ``None``
+        before, and for a log without ``FLASER`` lines."""
 
     @property
     def skipped(self) -> int:
@@ -198,34 +313,61 @@ class CarmenLog:
                 ``sample-malformed.log``) in it, replaced if it exists.
             malformed: corrupt one line in the middle.
         """
-        lines = ["# A sample log written by viewatlas_plugins.carmen for the conformance kit."]
-        drive = sample_drive()
-        for k, (truth, odometry, readings, stamp) in enumerate(drive):
-            values = " ".join("nan" if math.isnan(r) else f"{r:.3f}" for r in readings)
-            if malformed and k == len(drive) // 2:
-                values = "oops " + values.split(" ", 1)[1]
-            odom = " ".join(f"{v:.6f}" for v in odometry)
-            pose = " ".join(f"{v:.6f}" for v in truth)
-            lines.append(f"ODOM {odom} 0 0 0 {stamp:.3f} sample {stamp:.3f}")
-            lines.append(
-                f"FLASER {len(readings)} {values} {pose} {odom} {stamp:.3f} sample {stamp:.3f}"
-            )
         path = directory / ("sample-malformed.log" if malformed else "sample.log")
-        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        return path
+        return write_drive(path, sample_drive(), malformed=malformed)
 
     def scans(self) -> Iterator[Scan]:
         """The scans of the log, in order.
+
+        With ``flaser_convention = "auto"``, the first scans are read ahead (up to
+        :data:`EVIDENCE_MAX_SCANS`) to choose the ``FLASER`` bearings before the first scan is
+        given; :attr:`beam_evidence` then says which layout was used and why.
 
         Raises:
             LogError: the file is missing or unreadable, or (without ``skip_bad``) a line is
                 malformed: the message names the file, the line number and what is wrong.
         """
         self._skipped = 0
+        self.beam_evidence = None
+        records = self._records()
+        ahead: list[_Record] = []
+        convention: str = self.options.flaser_convention
+        if convention == "auto":
+            ahead = _read_ahead(records)
+            convention = self._weigh(ahead)
+        bearings: dict[int, NDArray[np.float64]] = {}
+        for index, record in enumerate(itertools.chain(ahead, records)):
+            beam_layout = record.bearings
+            if beam_layout is None:  # FLASER: the bearings of the chosen convention
+                beams = len(record.ranges)
+                if beams not in bearings:
+                    bearings[beams] = flaser_bearings(beams, convention)
+                    if self.beam_evidence is None:
+                        self.beam_evidence = _stated(beams, convention)
+                beam_layout = bearings[beams].copy()
+            view = View(record.ranges, beam_layout, record.max_range, "inf", None)
+            yield Scan(index, record.where, view, record.increment, record.reference, record.stamp)
+
+    def _weigh(self, ahead: list[_Record]) -> str:
+        """Choose the FLASER convention from the scans read ahead; record the evidence."""
+        flaser = [r.bearings is None for r in ahead]
+        if not any(flaser):
+            return FLASER_CONVENTIONS[0]
+        beams = len(ahead[flaser.index(True)].ranges)
+        self.beam_evidence = weigh_bearings(
+            [r.ranges for r in ahead],
+            [r.increment for r in ahead],
+            {c: flaser_bearings(beams, c) for c in FLASER_CONVENTIONS},
+            usable=flaser,
+            fallback=FLASER_CONVENTIONS[0],
+        )
+        return self.beam_evidence.picked
+
+    def _records(self) -> Iterator[_Record]:
+        """The scans of the log as parsed, FLASER bearings left open (``None``)."""
         beams: int | None = None
         previous_odometry: tuple[float, float, float] | None = None
         last_odom: tuple[float, float, float] | None = None
-        index = 0
         with open_log(self.path) as text:
             for number, line in enumerate(text, start=1):
                 fields = line.split()
@@ -261,15 +403,11 @@ class CarmenLog:
                     after = last_odom if last_odom is not None else odometry_pose
                     increment = between(previous_odometry, after)
                 previous_odometry, last_odom = odometry_pose, None
-                view = View(ranges, bearings, max_range, "inf", None)
-                yield Scan(index, f"line {number}", view, increment, reference, stamp)
-                index += 1
+                yield _Record(
+                    f"line {number}", ranges, bearings, max_range, reference, increment, stamp
+                )
 
-    def _flaser(
-        self, fields: list[str]
-    ) -> tuple[
-        NDArray[np.float64], NDArray[np.float64], float, Pose, tuple[float, float, float], float
-    ]:
+    def _flaser(self, fields: list[str]) -> _Parsed:
         n = _count(fields, 1, "FLASER")
         readings = _numbers(fields, 2, n, "FLASER readings")
         rest = 2 + n
@@ -279,18 +417,14 @@ class CarmenLog:
         max_range = self.options.max_range
         return (
             no_returns(readings, max_range),
-            flaser_bearings(n),
+            None,  # FLASER carries no angles: scans() lays them out
             max_range,
             Pose(*reference),
             odometry,
             stamp,
         )
 
-    def _robotlaser(
-        self, fields: list[str]
-    ) -> tuple[
-        NDArray[np.float64], NDArray[np.float64], float, Pose, tuple[float, float, float], float
-    ]:
+    def _robotlaser(self, fields: list[str]) -> _Parsed:
         start = _number(fields, 2, "ROBOTLASER1 start_angle")
         resolution = _number(fields, 4, "ROBOTLASER1 angular_res")
         own_max = _number(fields, 5, "ROBOTLASER1 max_range")
@@ -364,15 +498,20 @@ def viewatlas_register_replay(registry: Registry) -> None:
 
 
 __all__ = [
+    "EVIDENCE_MAX_SCANS",
+    "FLASER_CONVENTIONS",
     "SAMPLE_BEAMS",
     "SAMPLE_NO_RETURN",
     "SAMPLE_SCANS",
     "CarmenLog",
     "CarmenOptions",
+    "FlaserConvention",
+    "SampleScan",
     "between",
     "compose",
     "flaser_bearings",
     "no_returns",
     "open_log",
     "sample_drive",
+    "write_drive",
 ]
