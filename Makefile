@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/memory.py --json --quiet
 	$(BIN)/python bench/camera.py --json
 	$(BIN)/python bench/espp.py --json --quiet
+	$(BIN)/python bench/replay.py --json --quiet
 
 clean:
 	rm -rf $(VENV) runs .mypy_cache .ruff_cache .pytest_cache .import_linter_cache

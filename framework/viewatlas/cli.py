@@ -167,8 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_config_options(p)
     p.add_argument("--skip-bad", action="store_true", help="skip malformed lines or messages")
+    p.add_argument(
+        "--reference",
+        type=Path,
+        metavar="FILE",
+        help="a reference trajectory (index timestamp x y theta [kind] per line) for the scans",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/replay"), metavar="DIR")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bar, print only errors and notes"
+    )
 
     p = sub.add_parser("check-plugin", help="run the conformance kit on a plugin")
     p.add_argument("name", help="a registered name (e.g. range1d, or sensor:range1d)")
@@ -600,6 +608,8 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     log: Path = args.log
     if not log.exists():
         raise UserError(f"log {log} does not exist.")
+    if args.reference is not None and not args.reference.is_file():
+        raise UserError(f"reference {args.reference} does not exist or is not a file.")
     values: dict[str, object] = {}
     fmt = args.format
     if fmt is None and (log.is_dir() or log.suffix == ".bag"):
@@ -619,18 +629,31 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         log,
         args.out,
         skip_bad=args.skip_bad,
+        reference=args.reference,
         progress=not args.quiet,
         command=["viewatlas", *args.argv],
     )
+    run.read()
+    if not run.has_reference():
+        print(
+            f"note: {log} has no reference poses; ground-truth figures are not computed "
+            "(give --reference FILE)",
+            file=sys.stderr,
+        )
     written = run.run()
     if not args.quiet:
         report = run.report()
         skipped = f", {report['skipped']} malformed skipped" if args.skip_bad else ""
+        judged = (
+            f"(precision {report['loop_closure_precision']}), revisit recall "
+            f"{report['revisit_recall']} of {report['revisits']} revisits"
+            if report["reference"] is not None
+            else "(not judged: no reference poses)"
+        )
         out.write(
             f"replayed {report['scans']} scans{skipped}: {report['views']} views in "
             f"{report['neighbourhoods_active']} neighbourhoods; loop closures "
-            f"{report['loop_closures']} (precision {report['loop_closure_precision']}), "
-            f"revisit recall {report['revisit_recall']} of {report['revisits']} revisits\n"
+            f"{report['loop_closures']} {judged}\n"
         )
         for path in written:
             out.write(f"wrote {path}\n")

@@ -189,7 +189,10 @@ class Code:
     bearing in column :data:`BEARING` and the range in column :data:`RANGE`, and may add
     columns of its own (near and far range of a step, vertex angle, segment lengths).
     ``fov`` and ``max_range`` are those of the view the code was made from; ``compass`` is the
-    view's compass reading (radians) or ``None``.
+    view's compass reading (radians) or ``None``. ``outline`` is, for encoders that keep it,
+    a read-only ``(m, 2)`` float32 array of the view's returns as points ``x, y`` in the robot
+    frame (x ahead, y to the left), for view-to-view scan matching; ``None`` when the encoder
+    keeps none. It is the view's own geometry, never a pose.
     """
 
     symbols: str
@@ -197,9 +200,12 @@ class Code:
     fov: float
     max_range: float
     compass: float | None = None
+    outline: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         self.descriptors.flags.writeable = False
+        if self.outline is not None:
+            self.outline.flags.writeable = False
 
     def __len__(self) -> int:
         return len(self.symbols)
@@ -222,6 +228,45 @@ class Code:
             and self.max_range == other.max_range
             and self.compass == other.compass
             and np.array_equal(self.descriptors, other.descriptors)
+            and (
+                self.outline is None
+                if other.outline is None
+                else self.outline is not None and np.array_equal(self.outline, other.outline)
+            )
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The code as JSON-compatible data (for model files); :meth:`from_dict` reads it."""
+        data: dict[str, Any] = {
+            "symbols": self.symbols,
+            "descriptors": self.descriptors.tolist(),
+            "columns": int(self.descriptors.shape[1]),
+            "fov": self.fov,
+            "max_range": self.max_range,
+            "compass": self.compass,
+        }
+        if self.outline is not None:
+            data["outline"] = self.outline.tolist()
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Code:
+        """The code :meth:`to_dict` described.
+
+        Raises:
+            KeyError, TypeError, ValueError: ``data`` is not such a description.
+        """
+        symbols = str(data["symbols"])
+        outline = data.get("outline")
+        return cls(
+            symbols,
+            np.asarray(data["descriptors"], dtype=np.float32).reshape(
+                len(symbols), int(data["columns"])
+            ),
+            float(data["fov"]),
+            float(data["max_range"]),
+            None if data["compass"] is None else float(data["compass"]),
+            None if outline is None else np.asarray(outline, dtype=np.float32).reshape(-1, 2),
         )
 
 
@@ -253,12 +298,15 @@ class Reachability:
         residual: how far the object shifts the estimate predicts are from the observed ones
             (radians, RMS); ``inf`` without an estimate.
         matched: the number of singular points matched between the two codes.
+        sideways: the part of the motion across the command's final heading that no single
+            command does (0 where the memory does not estimate it).
     """
 
     reachable: bool
     command: Command | None
     residual: float = math.inf
     matched: int = 0
+    sideways: float = 0.0
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -118,6 +118,9 @@ class SingularPointsOptions:
             a single beam interval when that beam lies off the other face's line by more
             than this many split tolerances; 0 (the default) disables it: on the paper loop
             it added flicker (``docs/encoder.md``).
+        outline_points: keep up to this many of the view's returns, evenly by beam, as the
+            code's outline (points in the robot frame) for view-to-view scan matching (the
+            ``scan-match`` inverse memory); 0 (the default) keeps none.
     """
 
     step_abs: float = 0.5
@@ -130,16 +133,23 @@ class SingularPointsOptions:
     angle_min_deg: float = 35.0
     min_face_beams: int = 2
     short_face_gain: float = 0.0
+    outline_points: int = 0
 
 
 def _validate(options: SingularPointsOptions) -> None:
     """Raise :class:`ConfigError` with one sentence for the first option out of range."""
     for f in fields(options):
         value = getattr(options, f.name)
-        if f.name == "min_face_beams":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        if f.name in ("min_face_beams", "outline_points"):
+            least = 1 if f.name == "min_face_beams" else 0
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int)
+                or not least <= value <= 1 << 16
+            ):
                 raise ConfigError(
-                    f"{_WHERE}: option 'min_face_beams' must be an integer >= 1, not {value!r}."
+                    f"{_WHERE}: option {f.name!r} must be an integer from {least} to 65536, "
+                    f"not {value!r}."
                 )
             continue
         require_non_negative(_WHERE, f.name, value)
@@ -185,6 +195,18 @@ class SingularPoints:
             self._source = bearings
         return self._beams
 
+    def _outline(
+        self, x: NDArray[np.float64], y: NDArray[np.float64], ret: NDArray[np.bool_]
+    ) -> NDArray[np.float32] | None:
+        """Up to ``outline_points`` returns as ``(m, 2)`` points, evenly by beam, or ``None``."""
+        keep = self.options.outline_points
+        if not keep:
+            return None
+        index = np.flatnonzero(ret)
+        if index.shape[0] > keep:
+            index = index[np.linspace(0, index.shape[0] - 1, keep).round().astype(np.intp)]
+        return np.column_stack([x[index], y[index]]).astype(np.float32)
+
     def encode(self, view: View) -> Code:
         """Encode ``view`` as its singular points in scan order.
 
@@ -210,6 +232,7 @@ class SingularPoints:
         r = np.where(ret, raw, max_range)
         x = r * beams.cos
         y = r * beams.sin
+        outline = self._outline(x, y, ret)
 
         # -- steps between neighbouring beams ---------------------------------------------
         r0 = r[:-1]
@@ -276,7 +299,7 @@ class SingularPoints:
                 order = np.argsort(np.concatenate((left + right, 2 * v)), kind="stable")
                 rows = rows[order]
                 chars = chars[order]
-        return _code("".join(chars.tolist()), rows, fov, max_range, view.compass)
+        return _code("".join(chars.tolist()), rows, fov, max_range, view.compass, outline)
 
     # -- steps ---------------------------------------------------------------------------------
 
@@ -706,9 +729,14 @@ def _intersect(
 
 
 def _code(
-    symbols: str, rows: NDArray[np.float64], fov: float, max_range: float, compass: float | None
+    symbols: str,
+    rows: NDArray[np.float64],
+    fov: float,
+    max_range: float,
+    compass: float | None,
+    outline: NDArray[np.float32] | None = None,
 ) -> Code:
-    return Code(symbols, rows.astype(np.float32), fov, max_range, compass)
+    return Code(symbols, rows.astype(np.float32), fov, max_range, compass, outline)
 
 
 @hookimpl

@@ -331,15 +331,7 @@ class Atlas:
             "format": FORMAT_VERSION,
             "next_neighbourhood": self._next_id,
             "views": [
-                {
-                    "symbols": c.symbols,
-                    "descriptors": c.descriptors.tolist(),
-                    "columns": int(c.descriptors.shape[1]),
-                    "fov": c.fov,
-                    "max_range": c.max_range,
-                    "compass": c.compass,
-                    "step": self.views.step_of(i),
-                }
+                {**c.to_dict(), "step": self.views.step_of(i)}
                 for i, c in enumerate(self.views.codes)
             ],
             "neighbourhoods": [
@@ -372,18 +364,7 @@ class Atlas:
             for vid in n["views"]:
                 owner[int(vid)] = int(n["id"])
         for i, v in enumerate(data["views"]):
-            symbols = str(v["symbols"])
-            descriptors = np.asarray(v["descriptors"], dtype=np.float32).reshape(
-                len(symbols), int(v["columns"])
-            )
-            code = Code(
-                symbols,
-                descriptors,
-                float(v["fov"]),
-                float(v["max_range"]),
-                None if v["compass"] is None else float(v["compass"]),
-            )
-            atlas.views.add(code, int(v["step"]), owner[i])
+            atlas.views.add(Code.from_dict(v), int(v["step"]), owner[i])
         for n in data["neighbourhoods"]:
             nid = int(n["id"])
             atlas.neighbourhoods[nid] = Neighbourhood(

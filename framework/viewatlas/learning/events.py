@@ -69,6 +69,35 @@ class LoopClosed:
 
 
 @dataclass(frozen=True, slots=True)
+class ClosureTested:
+    """A loop-closure candidate was tested against the current view (at ``step``).
+
+    Every candidate that the loop filters kept, that THC found no heavy change with (within
+    ``learner.closure_max_score``) and whose score ranked it among the
+    ``learner.loop_candidates`` best is reported, accepted or not, in the order tried.
+
+    Attributes:
+        step: the step of the flow (the current view).
+        view: the candidate old RV.
+        neighbourhood: its neighbourhood.
+        score: THC's score of the pair (the weighted editorial prescription).
+        reachable: TR's decision.
+        matched: how many singular points (or outline points) TR matched.
+        residual: TR's residual (``inf`` without an estimate).
+        accepted: whether the closure was made with this candidate.
+    """
+
+    step: int
+    view: int
+    neighbourhood: int
+    score: float
+    reachable: bool
+    matched: int
+    residual: float
+    accepted: bool
+
+
+@dataclass(frozen=True, slots=True)
 class Localised:
     """Self-localisation after a step: ``{CN, CRV}``, or ``None`` for both when the learner
     cannot localise (only when the atlas is frozen)."""

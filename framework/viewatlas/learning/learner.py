@@ -21,6 +21,7 @@ The learner sees codes, commands and compass readings only: never a pose.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -32,14 +33,17 @@ from viewatlas.contracts import (
     Candidates,
     Code,
     Command,
+    CommandLimits,
     HeavyChangeTest,
     InverseMemory,
     LoopFilter,
+    Reachability,
     View,
     ViewEncoder,
 )
 from viewatlas.learning.atlas import Atlas, Link
 from viewatlas.learning.events import (
+    ClosureTested,
     LearnerStepDone,
     LinkAdded,
     Localised,
@@ -52,6 +56,7 @@ from viewatlas.learning.events import (
 HC_REFERENCES = ("previous", "previous+crv", "previous+entry", "previous+anchor")
 MERGE_TESTS = ("thc", "closure")
 EXIT_SEARCHES = ("views", "neighbourhoods")
+CLOSURE_SEARCHES = ("heavy-change", "new-view")
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,9 @@ class LearnerOptions:
             (a stricter limit than the heavy-change threshold; ``inf``: no extra limit).
         closure_min_matches: TR of a loop closure must match at least this many singular
             points between the two views (0: whatever the memory needs).
+        closure_max_turn_deg: TR's estimate of the turn between a loop-closure candidate and
+            CV must be at most this (degrees): a closure claims the same place, seen the same
+            way, as the compass filter does where there is a compass.
         exit_search: after a heavy change, test the RVs of CN's exits (``"views"``, the
             paper) or every RV of the neighbourhoods CN's exits lead to
             (``"neighbourhoods"``).
@@ -78,6 +86,21 @@ class LearnerOptions:
         merge_test: when two RVs show the same place for the surgery: ``"thc"`` (no heavy
             change, the paper) or ``"closure"`` (also kept by the loop filters and reachable
             by TR one way or the other, as for a loop closure).
+        merge_max_score: the surgery's THC score must also be at most this (``inf``: no extra
+            limit; set it to ``closure_max_score`` to ask of a merge what a closure needs).
+        closure_search: when the learner searches for a loop closure: after a heavy change
+            that no exit explains (``"heavy-change"``, the paper), or also whenever VIEWS grows
+            without a heavy change (``"new-view"``: the place is new to CN, maybe not to ATLAS).
+        closure_confirm: a loop closure found after a heavy change is made only once this
+            many following views confirm it (0: at once, the paper). A view confirms when TR
+            reaches it from the candidate RV with a motion that agrees with the candidate's
+            first estimate composed with the commands executed since (within
+            ``confirm_tolerance`` of the command limits). One view that does not confirm drops
+            the candidate. Needs the command limits (``Learner(limits=...)``).
+        confirm_tolerance: the agreement a confirming view needs, as a fraction of the command
+            limits (position against the move limit, heading against the turn limit).
+        confirm_spacing: a confirmation counts once the robot has moved this many move limits
+            since the previous one.
         check_invariants: check every invariant of the atlas after every step (slow; tests).
     """
 
@@ -86,9 +109,15 @@ class LearnerOptions:
     loop_candidates: int = 5
     closure_max_score: float = 1.0
     closure_min_matches: int = 3
+    closure_max_turn_deg: float = 180.0
     exit_search: str = "neighbourhoods"
     deep_surgery: bool = True
     merge_test: str = "closure"
+    merge_max_score: float = math.inf
+    closure_search: str = "heavy-change"
+    closure_confirm: int = 0
+    confirm_tolerance: float = 0.25
+    confirm_spacing: float = 0.5
     check_invariants: bool = False
 
     def __post_init__(self) -> None:
@@ -104,6 +133,11 @@ class LearnerOptions:
                 f"learner.exit_search must be one of {', '.join(EXIT_SEARCHES)}, "
                 f"not {self.exit_search!r}."
             )
+        if self.closure_search not in CLOSURE_SEARCHES:
+            raise ConfigError(
+                f"learner.closure_search must be one of {', '.join(CLOSURE_SEARCHES)}, "
+                f"not {self.closure_search!r}."
+            )
         if self.merge_test not in MERGE_TESTS:
             raise ConfigError(
                 f"learner.merge_test must be one of {', '.join(MERGE_TESTS)}, "
@@ -111,6 +145,64 @@ class LearnerOptions:
             )
         if self.tr_hops < 0 or self.loop_candidates < 1:
             raise ConfigError("learner.tr_hops must be >= 0 and learner.loop_candidates >= 1.")
+        if self.closure_confirm < 0 or not (self.confirm_tolerance >= 0 <= self.confirm_spacing):
+            raise ConfigError(
+                "learner.closure_confirm, confirm_tolerance and confirm_spacing must be >= 0."
+            )
+
+
+def _compose(x: float, y: float, heading: float, command: Command) -> tuple[float, float, float]:
+    """A motion ``(x, y, heading)`` followed by a command (turn, then move ahead)."""
+    heading += command.turn
+    return x + command.move * math.cos(heading), y + command.move * math.sin(heading), heading
+
+
+def _seen(answer: Reachability) -> tuple[float, float, float]:
+    """The motion TR estimated: its command, then its sideways part."""
+    assert answer.command is not None
+    turn, move = answer.command.turn, answer.command.move
+    c, s = math.cos(turn), math.sin(turn)
+    return move * c - answer.sideways * s, move * s + answer.sideways * c, turn
+
+
+@dataclass(slots=True)
+class PendingClosure:
+    """A loop-closure candidate waiting for the views after it to confirm it.
+
+    It follows the old visit: the prediction of where CV stands, seen from the RV it is
+    anchored to, is composed with every command executed, and each view is tested against the
+    anchor and the RVs the view graph leads to from it (their motion from the anchor composed
+    from the edge's recorded commands). An RV whose TR agrees with its prediction becomes the
+    anchor. Never a pose: only views and the commands between them.
+
+    Attributes:
+        view: the RV it is anchored to.
+        x: where CV stands seen from the anchor: ahead ...
+        y: ... to the left ...
+        heading: ... and turned by (radians).
+        confirmed: how many views have confirmed it so far.
+        travel: how far the robot moved since the last confirmation (the commands' moves).
+        silent: how far it moved since a view last agreed.
+    """
+
+    view: int
+    x: float
+    y: float
+    heading: float
+    confirmed: int = 0
+    travel: float = 0.0
+    silent: float = 0.0
+
+    @classmethod
+    def first(cls, view: int, answer: Reachability) -> PendingClosure:
+        """The candidate as TR first estimated it."""
+        return cls(view, *_seen(answer))
+
+    def after(self, command: Command) -> None:
+        """Compose the prediction with an executed command."""
+        self.x, self.y, self.heading = _compose(self.x, self.y, self.heading, command)
+        self.travel += abs(command.move)
+        self.silent += abs(command.move)
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,7 +221,8 @@ class Learner:
 
     Signals (psygnal, emitted after the state changed, with frozen payloads from
     :mod:`viewatlas.learning.events`): ``view_added``, ``neighbourhood_created``,
-    ``link_added``, ``neighbourhoods_merged``, ``loop_closed``, ``localised``, ``step_done``.
+    ``link_added``, ``neighbourhoods_merged``, ``loop_closed``, ``closure_tested``,
+    ``localised``, ``step_done``.
 
     Args:
         encoder: turns views into codes.
@@ -139,6 +232,10 @@ class Learner:
         options: the learner's options.
         reference_test: the THC used against CRV or the anchor (views several commands apart,
             so it may tolerate more motion); by default ``heavy_change``.
+        limits: the command limits (``closure_confirm`` needs them).
+
+    Raises:
+        ConfigError: ``options.closure_confirm`` is set but no limits are given.
     """
 
     view_added = Signal(ViewAdded)
@@ -146,6 +243,7 @@ class Learner:
     link_added = Signal(LinkAdded)
     neighbourhoods_merged = Signal(NeighbourhoodsMerged)
     loop_closed = Signal(LoopClosed)
+    closure_tested = Signal(ClosureTested)
     localised = Signal(Localised)
     step_done = Signal(LearnerStepDone)
 
@@ -157,6 +255,7 @@ class Learner:
         filters: Sequence[LoopFilter] = (),
         options: LearnerOptions | None = None,
         reference_test: HeavyChangeTest | None = None,
+        limits: CommandLimits | None = None,
     ) -> None:
         self.encoder = encoder
         self.thc = heavy_change
@@ -164,7 +263,14 @@ class Learner:
         self.memory = memory
         self.filters = list(filters)
         self.options = options or LearnerOptions()
+        self.limits = limits
+        if self.options.closure_confirm and limits is None:
+            from viewatlas.errors import ConfigError
+
+            raise ConfigError("learner.closure_confirm needs the command limits of the run.")
         self.atlas = Atlas()
+        self._pending: PendingClosure | None = None
+        self._closure_turn = math.radians(self.options.closure_max_turn_deg)
         self.frozen = False
         self.step = -1
         self.cn: int | None = None
@@ -215,12 +321,15 @@ class Learner:
         self._cv_view = None
         self._trail.append(command)
         heavy = self._heavy_change(code)
+        pending, self._pending = self._pending, None
         if self.frozen:
             outcome = self._localise_frozen(code, heavy)
         elif not heavy:
             outcome = self._no_heavy_change(code)
         else:
             outcome = self._after_heavy_change(code)
+        if pending is not None and outcome != "loop-closed" and not self.frozen:
+            outcome = self._confirm(pending, command, code) or outcome
         self._previous, self._previous_view = code, self._cv_view
         return self._finish(outcome, heavy)
 
@@ -322,6 +431,8 @@ class Learner:
         vid = self.atlas.add_view(self.cn, self._previous, self.step - 1)
         self._move_crv(vid, previous=True)
         self.view_added.emit(ViewAdded(vid, self.cn, self.step - 1))
+        if self.options.closure_search == "new-view" and self._loop_closure(code):
+            return "loop-closed"
         return "view-added"
 
     def _after_heavy_change(self, code: Code) -> str:
@@ -339,10 +450,8 @@ class Learner:
                 if self.memory.reachable(self.atlas.code(link.view), code).reachable:
                     self._enter(link.neighbourhood, code)
                     return "exit"
-        # 2. a loop closure with an old neighbourhood
-        closure = self.search_loop_closure(code, exclude=self.cn)
-        if closure is not None:
-            self._close_loop(closure, code)
+        # 2. a loop closure with an old neighbourhood (made now, or once confirmed)
+        if self._loop_closure(code):
             return "loop-closed"
         # 3. a new neighbourhood
         previous_cn, previous_crv = self.cn, self.crv
@@ -354,6 +463,76 @@ class Learner:
         self.atlas.record_transition(previous_crv, vid, self._trail)
         self._set_location(nid, vid)
         return "new-neighbourhood"
+
+    def _loop_closure(self, code: Code) -> bool:
+        """Search for a loop closure of CV outside CN: close it now and return ``True``, or,
+        with ``closure_confirm``, keep the candidate for the next views to confirm."""
+        closure = self.search_loop_closure(code, exclude=self.cn)
+        if closure is None:
+            return False
+        if not self.options.closure_confirm:
+            self._close_loop(closure, code)
+            return True
+        answer = self.memory.reachable(self.atlas.code(closure), code)
+        if answer.command is not None:
+            self._pending = PendingClosure.first(closure, answer)
+        return False
+
+    def _confirm(self, pending: PendingClosure, command: Command, code: Code) -> str | None:
+        """Test the view after a pending closure; make the closure once enough views agree.
+
+        A confirmation counts once the robot has moved ``confirm_spacing`` move limits since
+        the last one, so that the views confirming a closure are not all the same view.
+        Returns ``"loop-closed"`` when this view completes the confirmation, else ``None``
+        (the candidate waits for the next view, or was dropped).
+        """
+        assert self.limits is not None
+        limits, o = self.limits, self.options
+        if pending.view >= len(self.atlas.views):
+            return None
+        pending.after(command)
+        graph = self.atlas.view_graph
+        tries = [(pending.view, (pending.x, pending.y, pending.heading))]
+        for u in sorted(graph.successors(pending.view)) if pending.view in graph else ():
+            # where the old visit went from the anchor, by the edge's recorded commands
+            ux = uy = uh = 0.0
+            for turn, move in graph.edges[pending.view, u]["commands"]:
+                ux, uy, uh = _compose(ux, uy, uh, Command(turn, move))
+            c, s = math.cos(uh), math.sin(uh)
+            dx, dy = pending.x - ux, pending.y - uy
+            tries.append((u, (c * dx + s * dy, -s * dx + c * dy, pending.heading - uh)))
+        contradicted = False
+        for view, (px, py, ph) in tries:
+            answer = self.memory.reachable(self.atlas.code(view), code)
+            if not answer.reachable or answer.command is None:
+                continue
+            sx, sy, sh = _seen(answer)
+            turn = abs((sh - ph + math.pi) % (2.0 * math.pi) - math.pi)
+            if (
+                math.hypot(sx - px, sy - py) <= o.confirm_tolerance * limits.max_move
+                and turn <= o.confirm_tolerance * limits.max_turn
+            ):
+                pending.view, pending.x, pending.y, pending.heading = view, sx, sy, sh
+                pending.silent = 0.0
+                break
+            contradicted = True
+        else:
+            # a view TR places elsewhere drops the candidate; one it cannot place waits, but
+            # not for longer than two confirmations' travel
+            if contradicted or pending.silent > 2.0 * o.confirm_spacing * limits.max_move:
+                return None
+            self._pending = pending
+            return None
+        if pending.travel >= o.confirm_spacing * limits.max_move:
+            pending.confirmed += 1
+            pending.travel = 0.0
+        if pending.confirmed < o.closure_confirm:
+            self._pending = pending
+            return None
+        if self.atlas.views.owner_of(pending.view) == self.cn:
+            return None  # the flow reached the candidate's neighbourhood by itself
+        self._close_loop(pending.view, code)
+        return "loop-closed"
 
     def _enter(self, nid: int, code: Code) -> None:
         """Make ``nid`` CN; TR inside it decides CRV, or CV joins it and becomes CRV."""
@@ -391,14 +570,33 @@ class Learner:
             [d.score if not d.heavy and d.score <= limit else np.inf for d in decisions]
         )
         order = np.argsort(scores, kind="stable")[: self.options.loop_candidates]
+        least = self.options.closure_min_matches if min_matches is None else min_matches
+        report = len(self.closure_tested) > 0
         for position in order:
             if not np.isfinite(scores[position]):
                 break
             vid = int(candidates.ids[position])
             answer = self.memory.reachable(self.atlas.code(vid), code)
-            if answer.reachable and answer.matched >= (
-                self.options.closure_min_matches if min_matches is None else min_matches
-            ):
+            accepted = (
+                answer.reachable
+                and answer.matched >= least
+                and answer.command is not None
+                and abs(answer.command.turn) <= self._closure_turn
+            )
+            if report:
+                self.closure_tested.emit(
+                    ClosureTested(
+                        self.step,
+                        vid,
+                        self.atlas.views.owner_of(vid),
+                        float(decisions[position].score),
+                        answer.reachable,
+                        answer.matched,
+                        answer.residual,
+                        accepted,
+                    )
+                )
+            if accepted:
                 return vid
         return None
 
@@ -466,7 +664,8 @@ class Learner:
             return []
         code = self.atlas.code(view)
         codes = [self.atlas.code(o) for o in others]
-        same = [not d.heavy for d in self.thc.compare_many(code, codes)]
+        limit = self.options.merge_max_score
+        same = [not d.heavy and d.score <= limit for d in self.thc.compare_many(code, codes)]
         if self.options.merge_test == "thc" or not any(same):
             return same
         views = self.atlas.views
@@ -585,16 +784,7 @@ class Learner:
             "entry_view": self._entry_view,
             "previous_view": self._previous_view,
             "trail": [[c.turn, c.move] for c in self._trail],
-            "previous": None
-            if previous is None
-            else {
-                "symbols": previous.symbols,
-                "descriptors": previous.descriptors.tolist(),
-                "columns": int(previous.descriptors.shape[1]),
-                "fov": previous.fov,
-                "max_range": previous.max_range,
-                "compass": previous.compass,
-            },
+            "previous": None if previous is None else previous.to_dict(),
         }
 
     def load_state(self, state: dict[str, Any]) -> None:
@@ -612,16 +802,4 @@ class Learner:
         self._previous_view = None if pv is None else int(pv)
         self._trail = [Command(float(t), float(m)) for t, m in state.get("trail", [])]
         p = state["previous"]
-        self._previous = (
-            None
-            if p is None
-            else Code(
-                str(p["symbols"]),
-                np.asarray(p["descriptors"], dtype=np.float32).reshape(
-                    len(p["symbols"]), int(p["columns"])
-                ),
-                float(p["fov"]),
-                float(p["max_range"]),
-                None if p["compass"] is None else float(p["compass"]),
-            )
-        )
+        self._previous = None if p is None else Code.from_dict(p)

@@ -312,6 +312,7 @@ def trajectory_figure(
     neighbourhoods: ArrayLike | None = None,
     links: ArrayLike | None = None,
     title: str = "",
+    frame: str = "reference",
     dpi: float = 100.0,
 ) -> Figure:
     """A recorded log's reference trajectory with the RVs coloured by neighbourhood.
@@ -323,21 +324,24 @@ def trajectory_figure(
         links: the links, ``(k, 4)`` rows ``x0, y0, x1, y1`` from the exit's RV to the
             entrance's RV.
         title: the title.
+        frame: what the poses are, for the labels: ``"reference"``, or ``"odometry"`` for a
+            dead-reckoned trajectory (a log without reference poses).
         dpi: the figure's resolution, dots per inch.
     """
     track = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
     fig, _ = _new_figure((7.0, 7.0), dpi)
     ax = fig.add_subplot()
-    ax.plot(track[:, 0], track[:, 1], "-", color="#9a9a9a", linewidth=0.7, label="reference")
-    span = float(np.nanmax(np.ptp(track[:, :2], axis=0))) if len(track) else 1.0
+    ax.plot(track[:, 0], track[:, 1], "-", color="#9a9a9a", linewidth=0.7, label=frame)
+    known = track[np.isfinite(track).all(axis=1)]  # a partial reference has NaN rows
+    span = float(np.ptp(known[:, :2], axis=0).max()) if len(known) else 1.0
     if links is not None:
         _draw_links(ax, links, 0.6)
     if reference_views is not None:
         _draw_reference_views(ax, reference_views, neighbourhoods, 0.012 * span, 0.003, 6.0)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m, reference frame)")
+    ax.set_xlabel(f"x (m, {frame} frame)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title or f"reference trajectory, {len(track)} scans", fontsize="medium")
+    ax.set_title(title or f"{frame} trajectory, {len(track)} scans", fontsize="medium")
     return fig
 
 

@@ -61,6 +61,7 @@ class Components:
     memory: InverseMemory
     filters: list[LoopFilter]
     names: dict[str, list[str]]
+    limits: CommandLimits
 
     def make_learner(self, options: LearnerOptions) -> Learner:
         """A learner of these components."""
@@ -71,6 +72,7 @@ class Components:
             self.filters,
             options,
             self.reference_test,
+            self.limits,
         )
 
 
@@ -117,7 +119,7 @@ def build_components(
             host.build("loop_filters", name, table, LoopFilterContext(limits, rng, oracle))
         )
     names["loop_filters"] = config.selected("loop_filters")
-    return Components(encoder, heavy_change, reference_test, memory, filters, names)
+    return Components(encoder, heavy_change, reference_test, memory, filters, names, limits)
 
 
 class LearnRun:

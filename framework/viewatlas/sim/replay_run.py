@@ -15,6 +15,12 @@ are the log's own: ``recorded.limit_quantile`` of its turns and moves, times
 **Stages.** (1) read the log; (2) train the inverse memory on the log's own consecutive pairs
 (every ``recorded.held_out_every``-th one held out to measure it); (3) learn VIEWS and ATLAS
 over the flow; (4) write the model, the statistics, ``replay.png`` and ``report.json``.
+
+**Reference.** The poses come from a ``--reference`` file (:mod:`viewatlas.sim.reference`) if
+one is given, else from the log's scans. Without any (a bag without a reference topic), the run
+learns and writes everything but the ground-truth figures, which ``report.json`` gives as
+``null`` beside ``"reference": null``, and ``replay.png`` draws the dead-reckoned odometry. A
+scan without a pose in a partial reference is unknown to :class:`ReplayTruth`, never wrong.
 """
 
 from __future__ import annotations
@@ -35,16 +41,19 @@ from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, CommandPair
 from viewatlas.errors import LogError
 from viewatlas.host import PluginHost
-from viewatlas.learning.events import Localised
+from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, save_model
 from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
+from viewatlas.sim.closures import ClosureLog
 from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
 from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
 from viewatlas.sim.evaluation import EventJudge
 from viewatlas.sim.learn_run import build_components
+from viewatlas.sim.log_checks import beam_evidence_of, inspect_scans, print_warnings
+from viewatlas.sim.reference import read_reference
 from viewatlas.sim.training import memory_error
 
 NAMED_CONFIG = "laser-logs"
@@ -58,22 +67,37 @@ def command_of(odometry: tuple[float, float, float]) -> Command:
     return Command(dtheta, dx * math.cos(dtheta) + dy * math.sin(dtheta))
 
 
-def log_limits(commands: Sequence[Command], quantile: float, margin: float) -> CommandLimits:
+def log_limits(
+    commands: Sequence[Command],
+    quantile: float,
+    margin: float,
+    least: CommandLimits | None = None,
+) -> CommandLimits:
     """Command limits that hold a log's commands: the ``quantile`` of ``|turn|`` and
-    ``|move|``, times ``margin``."""
+    ``|move|``, times ``margin``, and never below ``least`` (the smallest limits of a robot,
+    whatever rate its log was recorded at)."""
     turns = np.abs([c.turn for c in commands]) if commands else np.zeros(1)
     moves = np.abs([c.move for c in commands]) if commands else np.zeros(1)
     turn = float(np.quantile(turns, quantile)) * margin
     move = float(np.quantile(moves, quantile)) * margin
-    return CommandLimits(max(turn, math.radians(0.5)), max(move, 1e-3))
+    floor = least or CommandLimits(math.radians(0.5), 1e-3)
+    return CommandLimits(max(turn, floor.max_turn), max(move, floor.max_move))
 
 
 @dataclass
 class ReplayTruth(EventJudge):
     """Judges the learner's events by the log's reference poses (the evaluator's side).
 
+    A scan whose reference pose is NaN (a partial reference, or none at all) is *unknown*, never
+    a wrong answer: it is no revisit and no earlier visit; a loop closure at it, or onto an RV
+    read at it, is not judged (``loop_closures_unjudged``); an RV read at it takes no part in
+    judging a merge, and a merge with no known RV on one side is not judged
+    (``merges_unjudged``). Without a single known pose, every ground-truth figure of
+    :meth:`report` is ``None``.
+
     Args:
-        poses: the reference pose of each scan, rows ``x, y, heading`` (metres, radians).
+        poses: the reference pose of each scan, rows ``x, y, heading`` (metres, radians); NaN
+            where the scan has none.
         distance: two poses show the same place within this many metres ...
         heading: ... and this many radians.
         revisit_gap: a revisit comes at least this many scans after the earlier visit.
@@ -84,10 +108,17 @@ class ReplayTruth(EventJudge):
     heading: float
     revisit_gap: int
     recalled: dict[int, bool] = field(default_factory=dict)
+    unjudged_closures: list[tuple[int, int]] = field(default_factory=list)
+    unjudged_merges: list[tuple[int, int]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        self.known: NDArray[np.bool_] = np.all(np.isfinite(self.poses), axis=1)
         self.revisit = self._revisits()
         self._learner: Learner | None = None
+
+    def _known_steps(self, views: list[int]) -> list[int]:
+        """The steps of those of ``views`` read at a scan with a known reference pose."""
+        return [s for v in views if self.known[s := self.rv_step[v]]]
 
     def _near(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each pose of ``a`` is the same place as each of ``b`` (an ``a x b`` mask)."""
@@ -100,11 +131,14 @@ class ReplayTruth(EventJudge):
         """Per scan: whether a scan at least ``revisit_gap`` earlier shows the same place."""
         n = len(self.poses)
         revisit = np.zeros(n, dtype=np.bool_)
+        if not self.known.any():
+            return revisit
         for start in range(self.revisit_gap, n, 512):
             block = np.arange(start, min(n, start + 512))
             near = self._near(self.poses[block], self.poses[: block[-1] - self.revisit_gap + 1])
             earlier = np.arange(near.shape[1])[None, :] <= (block[:, None] - self.revisit_gap)
-            revisit[block] = (near & earlier).any(axis=1)
+            known = self.known[None, : near.shape[1]]  # an unknown scan is no earlier visit
+            revisit[block] = (near & earlier & known).any(axis=1) & self.known[block]
         return revisit
 
     def same_place(self, step_a: int, step_b: int) -> bool:
@@ -112,12 +146,29 @@ class ReplayTruth(EventJudge):
         return bool(self._near(self.poses[[step_a]], self.poses[[step_b]])[0, 0])
 
     def sets_meet(self, a: list[int], b: list[int]) -> bool:
-        """Whether an RV of ``a`` and one of ``b`` show the same place."""
-        steps_a = [self.rv_step[v] for v in a]
-        steps_b = [self.rv_step[v] for v in b]
+        """Whether an RV of ``a`` and one of ``b`` show the same place (RVs of unknown pose
+        take no part)."""
+        steps_a = self._known_steps(a)
+        steps_b = self._known_steps(b)
         return bool(
             steps_a and steps_b and self._near(self.poses[steps_a], self.poses[steps_b]).any()
         )
+
+    def _on_loop_closed(self, event: LoopClosed) -> None:
+        super()._on_loop_closed(event)
+        if not (self.known[event.step] and self.known[self.rv_step[event.view]]):
+            step, view, _ = self.closures.pop()  # unknown, not wrong
+            self.unjudged_closures.append((step, view))
+
+    def _on_merged(self, event: NeighbourhoodsMerged) -> None:
+        judgeable = bool(
+            self._known_steps(self.members.get(event.kept, []))
+            and self._known_steps(self.members.get(event.removed, []))
+        )
+        super()._on_merged(event)
+        if not judgeable:
+            kept, removed, _ = self.merges.pop()  # unknown, not wrong
+            self.unjudged_merges.append((kept, removed))
 
     def connect(self, learner: Learner) -> None:
         """Listen to the learner's signals (revisits need its atlas)."""
@@ -136,23 +187,27 @@ class ReplayTruth(EventJudge):
             steps = [
                 s
                 for v in atlas.neighbourhood(event.neighbourhood).views
-                if (s := atlas.views.step_of(v)) <= step - self.revisit_gap
+                if (s := atlas.views.step_of(v)) <= step - self.revisit_gap and self.known[s]
             ]
             known = bool(steps) and bool(self._near(self.poses[[step]], self.poses[steps]).any())
         self.recalled[step] = known
 
     def report(self) -> dict[str, Any]:
-        """The measures of the replay so far."""
+        """The measures of the replay so far: the learner's loop closures and merges, and
+        the ground-truth figures (``None`` when no scan has a reference pose)."""
         closures = [c for _, _, c in self.closures]
         merges = [c for _, _, c in self.merges]
         recalled = list(self.recalled.values())
+        truth = bool(self.known.any())
         return {
-            "loop_closures": len(closures),
-            "loop_closures_correct": sum(closures),
+            "loop_closures": len(closures) + len(self.unjudged_closures),
+            "loop_closures_unjudged": len(self.unjudged_closures) if truth else None,
+            "loop_closures_correct": sum(closures) if truth else None,
             "loop_closure_precision": sum(closures) / len(closures) if closures else None,
-            "merges": len(merges),
+            "merges": len(merges) + len(self.unjudged_merges),
+            "merges_unjudged": len(self.unjudged_merges) if truth else None,
             "merge_precision": sum(merges) / len(merges) if merges else None,
-            "revisits": int(self.revisit.sum()),
+            "revisits": int(self.revisit.sum()) if truth else None,
             "revisit_recall": sum(recalled) / len(recalled) if recalled else None,
             "thresholds": {
                 "distance_m": self.distance,
@@ -170,6 +225,8 @@ class ReplayRun:
         log: the log file or bag.
         out_dir: where the outputs go.
         skip_bad: skip malformed lines or messages instead of stopping.
+        reference: a reference trajectory file (:mod:`viewatlas.sim.reference`) whose poses
+            replace those the log carries.
         progress: show progress bars.
         command: the command line, recorded in ``run.json``.
     """
@@ -181,11 +238,13 @@ class ReplayRun:
         out_dir: Path,
         *,
         skip_bad: bool = False,
+        reference: Path | None = None,
         progress: bool = True,
         command: Sequence[str] = (),
     ) -> None:
         self.config = config
         self.log = log
+        self.reference = reference
         self.out_dir = out_dir
         self.progress = progress
         self.command = list(command)
@@ -198,6 +257,8 @@ class ReplayRun:
         self.scans: list[Scan] = []
         self.seconds: dict[str, float] = {}
         self.memory_figures: dict[str, Any] = {}
+        self.reference_info: dict[str, Any] | None = None
+        """``report.json``'s ``reference``: where the poses came from; ``None`` without any."""
 
     def read(self) -> list[Scan]:
         """Stage 1: read every scan of the log.
@@ -220,17 +281,23 @@ class ReplayRun:
         """All stages; returns the files written."""
         if not self.scans:
             self.read()
+        # Degenerate input (viewatlas.sim.log_checks): warned on stderr, kept in report.json.
+        evidence = beam_evidence_of(self.source)
+        self.warnings = inspect_scans(self.scans, evidence=evidence)
+        print_warnings(self.warnings)
+        self.log_checks: dict[str, Any] = {
+            "warnings": [w.to_dict() for w in self.warnings],
+            "beam_convention": None if evidence is None else evidence.to_dict(),
+        }
         recorded = self.config.data["recorded"]
         commands = [command_of(s.odometry) for s in self.scans[1:]]
-        self.limits = log_limits(commands, recorded["limit_quantile"], recorded["limit_margin"])
-        poses = np.array(
-            [
-                (np.nan, np.nan, np.nan)
-                if s.reference is None
-                else (s.reference.x, s.reference.y, s.reference.heading)
-                for s in self.scans
-            ]
+        self.limits = log_limits(
+            commands,
+            recorded["limit_quantile"],
+            recorded["limit_margin"],
+            CommandLimits(math.radians(recorded["min_turn_deg"]), recorded["min_move"]),
         )
+        poses = self.reference_poses()
         self.truth = ReplayTruth(
             poses,
             float(recorded["match_distance"]),
@@ -246,6 +313,13 @@ class ReplayRun:
         options = LearnerOptions(**self.config.data["learner"])
         self.learner = components.make_learner(options)
         self.truth.connect(self.learner)
+        known = bool(self.truth.known.any())
+        self.closure_log = ClosureLog(
+            self.truth.same_place if known else None,
+            self.truth.revisit if known else None,
+            options.closure_min_matches,
+        )
+        self.closure_log.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
         started = time.perf_counter()
@@ -263,6 +337,52 @@ class ReplayRun:
         self.statistics.finish()
         self.seconds["learn"] = time.perf_counter() - started
         return self.write()
+
+    def has_reference(self) -> bool:
+        """Whether a scan read so far has a reference pose, or a reference file was given."""
+        return self.reference is not None or any(s.reference is not None for s in self.scans)
+
+    def reference_poses(self) -> NDArray[np.float64]:
+        """The reference pose of each scan (rows ``x, y, theta``, NaN where there is none):
+        from the ``--reference`` file if one was given, else from the log. It also sets
+        :attr:`reference_info` (``None`` when no scan has a pose).
+
+        Raises:
+            LogError: the reference file is missing or malformed, or does not fit the log.
+        """
+        kinds: dict[str, int]
+        if self.reference is not None:
+            reference = read_reference(self.reference)
+            poses = reference.for_scans(self.scans)
+            source, path, kinds = "file", self.reference, dict(reference.kinds)
+        else:
+            poses = np.array(
+                [
+                    (np.nan, np.nan, np.nan)
+                    if s.reference is None
+                    else (s.reference.x, s.reference.y, s.reference.heading)
+                    for s in self.scans
+                ]
+            ).reshape(-1, 3)
+            source, path = "log", self.log
+            kinds = {"pose": int(np.isfinite(poses).all(axis=1).sum())}
+        count = int(np.isfinite(poses).all(axis=1).sum())
+        info = {"source": source, "path": str(path), "poses": count, "kinds": kinds}
+        self.reference_info = info if count else None
+        return poses
+
+    def odometry_trajectory(self) -> NDArray[np.float64]:
+        """The dead-reckoned trajectory: the scans' odometry increments composed from
+        ``(0, 0, 0)`` (rows ``x, y, theta``), what ``replay.png`` draws without a reference."""
+        track = np.zeros((len(self.scans), 3))
+        x = y = theta = 0.0
+        for k, scan in enumerate(self.scans[1:], 1):
+            dx, dy, dtheta = scan.odometry
+            c, s = math.cos(theta), math.sin(theta)
+            x, y = x + c * dx - s * dy, y + s * dx + c * dy
+            theta = (theta + dtheta + math.pi) % (2 * math.pi) - math.pi
+            track[k] = (x, y, theta)
+        return track
 
     def _train(self, codes: list[Any], commands: list[Command], every: int) -> None:
         """Train the memory on the log's consecutive pairs; measure it on the held-out ones."""
@@ -288,6 +408,7 @@ class ReplayRun:
         report: dict[str, Any] = {
             "log": str(self.log),
             "format": self.format,
+            "reference": self.reference_info,
             "scans": len(self.scans),
             "skipped": self.source.skipped,
             "views": len(atlas.views),
@@ -297,11 +418,14 @@ class ReplayRun:
             "neighbourhoods_active": len(atlas),
         }
         report.update(self.truth.report())
+        report["closures_tested"] = len(self.closure_log.rows)
+        report["pr_curve"] = self.closure_log.pr_curve()
         report["command_limits"] = {
             "max_turn_deg": math.degrees(self.limits.max_turn),
             "max_move_m": self.limits.max_move,
         }
         report.update(self.memory_figures)
+        report.update(self.log_checks)
         report["seconds"] = dict(self.seconds)
         report["scans_per_second"] = (len(self.scans) - 1) / max(self.seconds["learn"], 1e-9)
         report["plugins"] = {slot: ",".join(n) for slot, n in self.components.names.items()}
@@ -331,7 +455,9 @@ class ReplayRun:
             self.statistics.write_png(out / "stats.png"),
         ]
         steps = atlas.views.steps
-        trajectory = self.truth.poses
+        # Without a reference pose, the dead-reckoned odometry is all there is to draw.
+        odometry = self.reference_info is None
+        trajectory = self.odometry_trajectory() if odometry else self.truth.poses
         links = [
             (*trajectory[atlas.views.step_of(sv), :2], *trajectory[atlas.views.step_of(tv), :2])
             for _, sv, _, tv in atlas.links()
@@ -345,7 +471,9 @@ class ReplayRun:
             title=(
                 f"{self.log.name}: {len(atlas.views)} RVs in {len(atlas)} neighbourhoods, "
                 f"{report['loop_closures']} loop closures"
+                + ("\ndead-reckoned odometry: the log has no reference poses" if odometry else "")
             ),
+            frame="odometry" if odometry else "reference",
         )
         written.append(save_figure(fig, out / "replay.png"))
         sizes = {n.id: len(n.views) for n in atlas}
@@ -356,6 +484,10 @@ class ReplayRun:
         last = self.scans[-1]
         fig = range_figure(last.view, title=f"{self.log.name}: the last scan ({last.where})")
         written.append(save_figure(fig, out / "range.png"))
+        written.append(self.closure_log.write_csv(out / "closures.csv"))
+        pr = self.closure_log.write_png(out / "pr.png", f"{self.log.name}: loop closures")
+        if pr is not None:
+            written.append(pr)
         written.append(write_json(out / "report.json", report))
         written += write_run_info(
             out,

@@ -150,12 +150,15 @@ def kit_code(
     span_deg: float = 120.0,
     range_: float = 10.0,
 ) -> Code:
-    """A code with ``symbols`` spread evenly over ``span_deg`` degrees of bearing (fov 180)."""
+    """A code with ``symbols`` spread evenly over ``span_deg`` degrees of bearing (fov 180),
+    whose outline is its symbols' points in the robot frame (``x = r cos b, y = r sin b``)."""
     n = len(symbols)
     bearings = np.linspace(-0.5, 0.5, n) * math.radians(span_deg) if n > 1 else np.zeros(n)
     ranges = range_ * (1.0 + 0.25 * np.sin(np.arange(n)))
     descriptors = np.column_stack([bearings, ranges]).astype(np.float32).reshape(n, 2)
-    return Code(symbols, descriptors, math.pi, 100.0, compass)
+    b, r = descriptors[:, 0].astype(np.float64), descriptors[:, 1].astype(np.float64)
+    outline = np.column_stack([r * np.cos(b), r * np.sin(b)]).astype(np.float32).reshape(n, 2)
+    return Code(symbols, descriptors, math.pi, 100.0, compass, outline)
 
 
 def kit_candidates(count: int = 64, seed: int = 0, *, compass: bool = True) -> Candidates:
@@ -372,10 +375,19 @@ def check_filter_idempotent(impl_or_factory: FilterSource, options: object = Non
 
 def _snapshot(current: Code, candidates: Candidates) -> tuple[Any, ...]:
     codes = list(candidates.codes)
-    contents = [(c.symbols, c.descriptors.copy(), c.fov, c.max_range, c.compass) for c in codes]
+    contents = [
+        (c.symbols, c.descriptors.copy(), c.fov, c.max_range, c.compass, _outline(c)) for c in codes
+    ]
     arrays = {n: getattr(candidates, n).copy() for n in ("ids", "compass", "steps")}
-    head = (current.symbols, current.descriptors.copy(), current.compass)
+    head = (current.symbols, current.descriptors.copy(), current.compass, _outline(current))
     return codes, contents, arrays, head
+
+
+def _outline(code: Code) -> NDArray[np.float32]:
+    """A copy of the code's outline (no points when it has none)."""
+    if code.outline is None:
+        return np.empty((0, 2), dtype=np.float32)
+    return np.array(code.outline, copy=True)
 
 
 def _same(a: NDArray[Any], b: NDArray[Any]) -> bool:
@@ -387,7 +399,7 @@ def check_filter_does_not_mutate(impl_or_factory: FilterSource, options: object 
 
     The candidates' arrays are writeable (as a learner's may be): the ids, compass readings and
     steps must be unchanged afterwards, ``codes`` must hold the same code objects in the same
-    order, and every code (the current one too) the same symbols and descriptors.
+    order, and every code (the current one too) the same symbols, descriptors and outline.
 
     Raises:
         ConformanceError: something the filter was given changed; the message names it.
@@ -411,20 +423,24 @@ def check_filter_does_not_mutate(impl_or_factory: FilterSource, options: object 
                 f"select() on {scenario.what} changed candidates.codes (reordered, added or "
                 f"removed codes); a filter must not change what it is given: {fix}."
             )
-        for i, (code, (symbols, descriptors, fov, max_range, compass)) in enumerate(
+        for i, (code, (symbols, descriptors, fov, max_range, compass, points)) in enumerate(
             zip(now, contents, strict=True)
         ):
-            if (code.symbols, code.fov, code.max_range, code.compass) != (
-                symbols,
-                fov,
-                max_range,
-                compass,
-            ) or not _same(descriptors, code.descriptors):
+            if (
+                (code.symbols, code.fov, code.max_range, code.compass)
+                != (symbols, fov, max_range, compass)
+                or not _same(descriptors, code.descriptors)
+                or not _same(points, _outline(code))
+            ):
                 raise ConformanceError(
                     f"select() on {scenario.what} changed the code of candidate {i}; a filter "
                     f"must not change what it is given: {fix}."
                 )
-        if current.symbols != head[0] or not _same(head[1], current.descriptors):
+        if (
+            current.symbols != head[0]
+            or not _same(head[1], current.descriptors)
+            or not _same(head[3], _outline(current))
+        ):
             raise ConformanceError(
                 f"select() on {scenario.what} changed the current code; a filter must not "
                 f"change what it is given: {fix}."

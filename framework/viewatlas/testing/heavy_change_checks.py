@@ -11,7 +11,9 @@ Checks of one built test take ``(test, codes=None)``; checks that build tests th
 ``(impl_or_factory, options=None)``. The codes default to :func:`heavy_change_codes`: hand-built
 codes in the layout of the default encoder ``singular-points`` (columns bearing, range, near,
 far, vertex angle, left face, right face), as a flow of views one small command apart, plus an
-empty code, a code of one symbol and a full-circle code. Build a test for your own checks with
+empty code, a code of one symbol and a full-circle code. Each carries an outline (its symbols'
+points in the robot frame, and a step's far point: :func:`outline_of`), so that a test comparing
+views by their geometry is checked too. Build a test for your own checks with
 :func:`make_heavy_change`; pass codes of your own encoder when your test needs its columns.
 """
 
@@ -22,6 +24,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein
 
 from viewatlas.contracts import (
@@ -49,6 +52,8 @@ SCORE_TOLERANCE = 1e-9
 """How far (relative) two scores that must be equal may differ."""
 OPS = frozenset({"replace", "insert", "delete"})
 """The operations of a prescription."""
+_FAR = 3
+"""The descriptor column of a step's far range in the ``singular-points`` layout."""
 
 
 # -- codes ---------------------------------------------------------------------------------------
@@ -64,7 +69,8 @@ def code_of(
     """A code in the ``singular-points`` layout from ``(bearing_deg, range[, far])`` points.
 
     A step (U, D) gets its near range and far range (``far`` or twice the range); a vertex
-    (T, O) a vertex angle of 90 degrees and faces of 10 units.
+    (T, O) a vertex angle of 90 degrees and faces of 10 units. The code's outline, for tests
+    that compare views by their geometry, is :func:`outline_of` its symbols and rows.
     """
     rows = np.zeros((len(symbols), 7), dtype=np.float64)
     for k, (letter, point) in enumerate(zip(symbols, points, strict=True)):
@@ -73,12 +79,29 @@ def code_of(
         rows[k, RANGE] = r
         rows[k, 2] = r
         if letter in "UD":
-            rows[k, 3] = float(point[2]) if len(point) > 2 else 2.0 * r
+            rows[k, _FAR] = float(point[2]) if len(point) > 2 else 2.0 * r
         else:
-            rows[k, 3] = r
+            rows[k, _FAR] = r
             rows[k, 4] = math.radians(90.0)
             rows[k, 5:7] = 10.0
-    return Code(symbols, rows.astype(np.float32), fov, max_range)
+    descriptors = rows.astype(np.float32)
+    return Code(symbols, descriptors, fov, max_range, None, outline_of(symbols, descriptors))
+
+
+def outline_of(symbols: str, rows: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
+    """The outline of a code in the ``singular-points`` layout: each symbol's point
+    ``x = r cos b, y = r sin b`` in the robot frame (bearing ``b``, range ``r``), and for a
+    step (U, D) also its far point, at the far range on the same bearing; in scan order, as
+    an ``(m, 2)`` float32 array.
+    """
+    points: list[tuple[float, float]] = []
+    for letter, row in zip(symbols, rows, strict=True):
+        bearing = float(row[BEARING])
+        c, s = math.cos(bearing), math.sin(bearing)
+        points.append((float(row[RANGE]) * c, float(row[RANGE]) * s))
+        if letter in "UD":
+            points.append((float(row[_FAR]) * c, float(row[_FAR]) * s))
+    return np.array(points, dtype=np.float32).reshape(-1, 2)
 
 
 def heavy_change_codes() -> list[Code]:
@@ -111,7 +134,11 @@ def heavy_change_codes() -> list[Code]:
 
 
 def perturbed_codes(codes: Sequence[Code], count: int, seed: int = 0) -> list[Code]:
-    """``count`` variants of ``codes``: bearings and ranges jittered, symbols dropped, seeded."""
+    """``count`` variants of ``codes``: bearings and ranges jittered, symbols dropped, seeded.
+
+    A variant of a code with an outline gets the outline of its jittered rows
+    (:func:`outline_of`).
+    """
     rng = np.random.default_rng(seed)
     variants = []
     for k in range(count):
@@ -123,8 +150,16 @@ def perturbed_codes(codes: Sequence[Code], count: int, seed: int = 0) -> list[Co
         rows[:, BEARING] += rng.normal(0.0, math.radians(1.0), len(base))
         rows[:, RANGE:4] *= rng.uniform(0.97, 1.03, (len(base), 1))
         symbols = "".join(c for c, k2 in zip(base.symbols, keep, strict=True) if k2)
+        kept = rows[keep].astype(np.float32)
         variants.append(
-            Code(symbols, rows[keep].astype(np.float32), base.fov, base.max_range, base.compass)
+            Code(
+                symbols,
+                kept,
+                base.fov,
+                base.max_range,
+                base.compass,
+                None if base.outline is None else outline_of(symbols, kept),
+            )
         )
     return variants
 
@@ -136,7 +171,12 @@ def _codes(codes: Sequence[Code] | None) -> list[Code]:
 def _copy(code: Code) -> Code:
     """An equal code that is a different object."""
     return Code(
-        code.symbols, np.array(code.descriptors, copy=True), code.fov, code.max_range, code.compass
+        code.symbols,
+        np.array(code.descriptors, copy=True),
+        code.fov,
+        code.max_range,
+        code.compass,
+        None if code.outline is None else np.array(code.outline, copy=True),
     )
 
 
@@ -441,28 +481,46 @@ def check_heavy_change_does_not_mutate(test: Any, codes: Sequence[Code] | None =
     """Check that ``compare`` and ``compare_many`` leave the codes and the batch unchanged.
 
     Raises:
-        ConformanceError: a code's symbols, descriptors or read-only flag changed, or the
-            batch list was reordered or resized.
+        ConformanceError: a code's symbols, descriptors, outline or read-only flags changed, or
+            the batch list was reordered or resized.
     """
     codes = _codes(codes)
-    kept = [(c.symbols, np.array(c.descriptors, copy=True), c.fov, c.max_range) for c in codes]
+    kept = [
+        (
+            c.symbols,
+            np.array(c.descriptors, copy=True),
+            c.fov,
+            c.max_range,
+            None if c.outline is None else np.array(c.outline, copy=True),
+        )
+        for c in codes
+    ]
     batch = list(codes)
     for i, a in enumerate(codes):
         for j, b in enumerate(codes):
             _compare(test, a, b, f"{_describe(a, i)} and {_describe(b, j)}")
         _compare_many(test, a, batch, f"{_describe(a, i)} against the kit's codes")
-    for i, (code, (symbols, rows, fov, max_range)) in enumerate(zip(codes, kept, strict=True)):
+    for i, (code, (symbols, rows, fov, max_range, points)) in enumerate(
+        zip(codes, kept, strict=True)
+    ):
         same = (
             code.symbols == symbols
             and code.fov == fov
             and code.max_range == max_range
             and np.array_equal(code.descriptors, rows, equal_nan=True)
+            and (
+                code.outline is None
+                if points is None
+                else code.outline is not None
+                and np.array_equal(code.outline, points, equal_nan=True)
+                and not code.outline.flags.writeable
+            )
         )
         if not same or code.descriptors.flags.writeable:
             raise ConformanceError(
-                f"{_describe(code, i)} changed while being compared (its symbols, descriptors or "
-                f"read-only flag); a heavy-change test must not change the codes it compares: "
-                f"work on copies."
+                f"{_describe(code, i)} changed while being compared (its symbols, descriptors, "
+                f"outline or read-only flags); a heavy-change test must not change the codes it "
+                f"compares: work on copies."
             )
     if len(batch) != len(codes) or any(x is not y for x, y in zip(batch, codes, strict=True)):
         raise ConformanceError(
@@ -598,5 +656,6 @@ __all__ = [
     "heavy_change_codes",
     "make_context",
     "make_heavy_change",
+    "outline_of",
     "perturbed_codes",
 ]

@@ -9,7 +9,9 @@ given.
 The kit needs no simulator for these: it builds its cause-and-effect pairs from exact geometry
 (:func:`exact_pairs`). A field of point landmarks, each with a symbol of the alphabet, is seen
 from a pose as a code whose descriptors are the landmarks' bearings and ranges (columns
-``BEARING`` and ``RANGE``), in scan order, inside the field of view. The robot executes
+``BEARING`` and ``RANGE``), in scan order, inside the field of view, and whose outline (for
+memories that match views by their geometry) is the landmarks and fixed points on the walls of
+the square field in view, in the robot frame. The robot executes
 "turn, then move ahead" exactly, as DESIGN.md section 6 states it: a landmark at range ``r``
 and bearing ``b`` is then seen at ``r' = sqrt(r^2 + d^2 - 2 r d cos b1)`` and
 ``b' = b1 + atan2(d sin b1, r - d cos b1)`` with ``b1 = b - turn``.
@@ -58,6 +60,11 @@ KIT_LIMITS = CommandLimits.for_world(WORKSPACE, 4.0, 0.03)
 LANDMARKS = 32
 """The landmarks of the kit's field: about 15 are in view from a pose."""
 
+WALL_POINTS = 96
+"""The fixed points on the walls of the kit's field that the outlines hold besides the landmarks:
+about 50 are in view from a pose (an outline of the kit's pairs holds 26 to 98 points, about 65
+on average)."""
+
 TRAINING_PAIRS = 400
 """How many exact pairs the kit trains a memory on."""
 
@@ -98,27 +105,31 @@ class LandmarkField:
         symbols: one symbol per landmark.
         fov: the field of view of the codes seen in it (radians, centred on the heading).
         max_range: the farthest a landmark is seen.
+        walls: ``(k, 2)`` fixed points on the field's walls, which the codes' outlines hold
+            besides the landmarks (they have no symbol); ``None`` for none.
     """
 
     points: NDArray[np.float64]
     symbols: str
     fov: float = math.pi
     max_range: float = WORKSPACE * math.sqrt(2.0)
+    walls: NDArray[np.float64] | None = None
 
     @classmethod
     def random(
         cls, rng: np.random.Generator, count: int | None = None, size: float = WORKSPACE
     ) -> LandmarkField:
         """``count`` landmarks (:data:`LANDMARKS` when ``None``) uniform in the square
-        ``[0, size]^2`` with random symbols."""
+        ``[0, size]^2`` with random symbols, and the square's :func:`wall_points`."""
         count = LANDMARKS if count is None else count
         points = rng.uniform(0.0, size, (count, 2))
         symbols = "".join(ALPHABET[int(i)] for i in rng.integers(0, len(ALPHABET), count))
-        return cls(points, symbols)
+        return cls(points, symbols, walls=wall_points(size=size))
 
     def code(self, x: float, y: float, heading: float, columns: int = 2) -> Code:
         """The code seen from pose ``(x, y, heading)``: the landmarks inside the field of view
-        and range, in scan order (increasing bearing), with bearing and range descriptors.
+        and range, in scan order (increasing bearing), with bearing and range descriptors; its
+        outline is the landmarks and wall points in view, in scan order, in the robot frame.
 
         Args:
             x: the position's x.
@@ -126,16 +137,44 @@ class LandmarkField:
             heading: the heading (radians, counter-clockwise from +x).
             columns: the descriptor columns (at least 2); columns past ``RANGE`` hold zeros.
         """
-        d = self.points - np.array([x, y])
-        ranges = np.hypot(d[:, 0], d[:, 1])
-        bearings = _wrap(np.arctan2(d[:, 1], d[:, 0]) - heading)
-        seen = (np.abs(bearings) <= 0.5 * self.fov) & (ranges <= self.max_range) & (ranges > 0)
-        order = np.flatnonzero(seen)[np.argsort(bearings[seen], kind="stable")]
+        bearings, ranges, order = self._seen(self.points, x, y, heading)
         descriptors = np.zeros((order.size, max(2, columns)), dtype=np.float32)
         descriptors[:, 0] = bearings[order]
         descriptors[:, 1] = ranges[order]
         symbols = "".join(self.symbols[int(i)] for i in order)
-        return Code(symbols, descriptors, self.fov, self.max_range)
+        # the landmarks and wall points in view, in the robot frame, are the view's outline
+        # (for memories that match views by their geometry)
+        everything = self.points if self.walls is None else np.vstack([self.points, self.walls])
+        b, r, in_view = self._seen(everything, x, y, heading)
+        b, r = b[in_view], r[in_view]
+        outline = np.column_stack([r * np.cos(b), r * np.sin(b)]).astype(np.float32)
+        return Code(symbols, descriptors, self.fov, self.max_range, None, outline)
+
+    def _seen(
+        self, points: NDArray[np.float64], x: float, y: float, heading: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+        """The bearings and ranges of ``points`` from the pose, and the indices of those in
+        view (inside the field of view and range), in scan order."""
+        d = points - np.array([x, y])
+        ranges = np.hypot(d[:, 0], d[:, 1])
+        bearings = _wrap(np.arctan2(d[:, 1], d[:, 0]) - heading)
+        seen = (np.abs(bearings) <= 0.5 * self.fov) & (ranges <= self.max_range) & (ranges > 0)
+        order = np.flatnonzero(seen)[np.argsort(bearings[seen], kind="stable")]
+        return bearings, ranges, order
+
+
+def wall_points(count: int = WALL_POINTS, size: float = WORKSPACE) -> NDArray[np.float64]:
+    """``count`` fixed points on the walls of the square ``[0, size]^2``, spread irregularly
+    along its perimeter (the golden-ratio sequence: no random number, no regular spacing a
+    point-matching memory could confuse with a motion)."""
+    golden = (math.sqrt(5.0) - 1.0) / 2.0
+    along = (np.arange(count) * golden % 1.0) * 4.0 * size
+    side = (along // size).astype(np.intp)
+    t = along - side * size
+    corner = np.array([[0.0, 0.0], [size, 0.0], [size, size], [0.0, size]])
+    direction = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    points: NDArray[np.float64] = corner[side] + t[:, None] * direction[side]
+    return points
 
 
 def execute(x: float, y: float, heading: float, command: Command) -> tuple[float, float, float]:
@@ -334,8 +373,15 @@ def _show(command: Command | None) -> str:
 
 
 def _twin(code: Code) -> Code:
-    """An equal code that is another object, with its own arrays."""
-    return Code(code.symbols, code.descriptors.copy(), code.fov, code.max_range, code.compass)
+    """An equal code that is another object, with its own arrays (the outline too)."""
+    return Code(
+        code.symbols,
+        code.descriptors.copy(),
+        code.fov,
+        code.max_range,
+        code.compass,
+        None if code.outline is None else code.outline.copy(),
+    )
 
 
 # -- the checks --------------------------------------------------------------------------------
@@ -595,6 +641,7 @@ __all__ = [
     "MIN_ACCEPTED",
     "OFF_HEADING_DEG",
     "TRAINING_PAIRS",
+    "WALL_POINTS",
     "WORKSPACE",
     "ZERO_TOLERANCE",
     "LandmarkField",
@@ -613,4 +660,5 @@ __all__ = [
     "make_context",
     "make_memory",
     "trained_memory",
+    "wall_points",
 ]

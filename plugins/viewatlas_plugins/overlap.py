@@ -1,0 +1,187 @@
+"""The heavy-change test ``overlap``: THC by what each view's outline leaves unexplained.
+
+The paper's heavy change is a qualitative change in the flow of views: objects appear or
+vanish. ``levenshtein`` finds it in the string of singular points, which suits the
+simulator's clean polygons; on a real laser scan, clutter makes the singular points flicker
+(on the Intel log about 30 % of neighbouring scans 5 cm apart differ by a heavy change under
+``levenshtein``, and 90 % of scans 1 m apart). ``overlap`` looks at the geometry itself.
+
+1. **Align.** The outline of view ``b`` (the points the encoder keeps,
+   ``view_encoder.outline_points``) is aligned onto view ``a``'s by ICP
+   (:mod:`viewatlas_plugins.alignment`), from a grid of starts covering ``motion_commands``
+   commands of motion.
+2. **Explain.** A point of either view is explained when the other view, aligned, has a point
+   within ``tolerance + range_fraction * r``. A point that falls outside the other view's
+   field of view under the alignment costs nothing: it entered or left the field of view.
+3. **Weigh.** Each unexplained point costs ``min(1, (near_range / r) ** range_power)``: near
+   objects appearing or vanishing cost most, far ones little (DESIGN section 7's weighting,
+   on points instead of symbols).
+4. **Decide.** The score is the larger of the two views' unexplained costs, each divided by
+   that view's number of points: a share in ``[0, 1]``. Heavy change when it exceeds
+   ``threshold``.
+
+Views with fewer than ``min_points`` points each cannot be aligned: all their points are
+unexplained (two equal codes are never a heavy change). The prescription is empty: this test
+edits no string.
+
+Example:
+    >>> import math
+    >>> import numpy as np
+    >>> from viewatlas.contracts import Code, CommandLimits, ComponentContext
+    >>> wall = np.column_stack([np.full(40, 4.0), np.linspace(-3.0, 3.0, 40)])
+    >>> def code(points):
+    ...     return Code("", np.empty((0, 2), np.float32), math.pi, 40.0, None,
+    ...                 np.asarray(points, dtype=np.float32))
+    >>> context = ComponentContext(CommandLimits(math.radians(10), 0.5), np.random.default_rng(0))
+    >>> thc = Overlap(OverlapOptions(), context)
+    >>> thc.compare(code(wall), code(wall - [0.2, 0.0])).heavy  # 20 cm closer
+    False
+    >>> door = np.column_stack([np.linspace(1.0, 3.5, 30), np.full(30, -1.0)])
+    >>> thc.compare(code(wall), code(np.vstack([wall, door]))).heavy  # a near wall appears
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import NDArray
+
+from viewatlas.config import require_non_negative
+from viewatlas.contracts import Code, ComponentContext, HeavyChange
+from viewatlas.errors import ConfigError
+from viewatlas.hookspecs import hookimpl
+from viewatlas.registry import Registry
+from viewatlas_plugins.alignment import align, outline, start_grid
+
+_WHERE = "heavy_change 'overlap'"
+
+
+@dataclass(frozen=True, slots=True)
+class OverlapOptions:
+    """The options of ``overlap`` (the ``[heavy_change]`` table when it is used).
+
+    Lengths are in the views' units (metres on recorded logs).
+
+    Attributes:
+        threshold: heavy change when the score (the unexplained, weighted share) exceeds this.
+        tolerance: a point is explained within this distance at range 0 ...
+        range_fraction: ... plus this fraction of its range.
+        near_range: unexplained points nearer than this cost 1, farther ones less ...
+        range_power: ... ``(near_range / r) ** range_power``.
+        motion_commands: the starts of the alignment cover this many commands of motion.
+        turn_step_deg: the grid of starting turns is this fine.
+        iterations: ICP iterations.
+        min_points: views with fewer points are not aligned (all their points unexplained).
+    """
+
+    threshold: float = 0.35
+    tolerance: float = 0.15
+    range_fraction: float = 0.01
+    near_range: float = 4.0
+    range_power: float = 1.0
+    motion_commands: float = 1.0
+    turn_step_deg: float = 10.0
+    iterations: int = 6
+    min_points: int = 12
+
+
+def _validate(options: OverlapOptions) -> None:
+    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
+    for f in fields(options):
+        value = getattr(options, f.name)
+        if f.name in ("iterations", "min_points"):
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 10_000:
+                raise ConfigError(
+                    f"{_WHERE}: option {f.name!r} must be an integer from 1 to 10000, "
+                    f"not {value!r}."
+                )
+            continue
+        require_non_negative(_WHERE, f.name, value)
+    if not options.turn_step_deg > 0 or not options.motion_commands > 0:
+        raise ConfigError(f"{_WHERE}: options 'turn_step_deg' and 'motion_commands' must be > 0.")
+    if not options.threshold < 1.0:
+        raise ConfigError(
+            f"{_WHERE}: option 'threshold' must be below 1 (a share), not {options.threshold!r}."
+        )
+
+
+class Overlap:
+    """The ``overlap`` heavy-change test: the weighted share of each outline the other leaves
+    unexplained, after aligning them.
+
+    Args:
+        options: the test's options.
+        context: the command limits (the alignment's starts) and the test's generator
+            (unused: the test is deterministic).
+
+    Raises:
+        ConfigError: an option is out of range; the message names it.
+    """
+
+    def __init__(self, options: OverlapOptions, context: ComponentContext) -> None:
+        _validate(options)
+        self.options = options
+        self.context = context
+        k = options.motion_commands
+        self._starts = start_grid(
+            context.limits.max_turn * k,
+            context.limits.max_move * k,
+            math.radians(options.turn_step_deg),
+            2,
+        )
+
+    def _cost(self, points: NDArray[np.float64], unexplained: NDArray[np.bool_]) -> float:
+        """The weighted share of ``points`` left unexplained."""
+        if not len(points):
+            return 0.0
+        o = self.options
+        r = np.hypot(points[unexplained, 0], points[unexplained, 1])
+        if o.near_range > 0:
+            w = np.minimum(1.0, (o.near_range / np.maximum(r, 1e-9)) ** o.range_power)
+        else:
+            w = np.ones_like(r)
+        return float(w.sum()) / len(points)
+
+    def compare(self, a: Code, b: Code) -> HeavyChange:
+        """THC of two codes by their outlines; equal codes are never a heavy change."""
+        if a is b or a.equals(b):
+            return HeavyChange(False, 0.0)
+        o = self.options
+        pa, pb = outline(a), outline(b)
+        pa = np.zeros((0, 2)) if pa is None else pa
+        pb = np.zeros((0, 2)) if pb is None else pb
+        if len(pa) < o.min_points or len(pb) < o.min_points:
+            lost_a = np.ones(len(pa), dtype=np.bool_)
+            lost_b = np.ones(len(pb), dtype=np.bool_)
+        else:
+            fov = min(a.fov, b.fov)
+            fit = align(pa, pb, self._starts, o.iterations, o.tolerance, o.range_fraction, fov)
+            assert fit.masks is not None
+            (in_a, seen_a), (in_b, seen_b) = fit.masks
+            # what left or entered the field of view costs nothing (DESIGN section 7)
+            lost_a, lost_b = seen_a & ~in_a, seen_b & ~in_b
+        score = max(self._cost(pa, lost_a), self._cost(pb, lost_b))
+        return HeavyChange(score > o.threshold, score)
+
+    def compare_many(self, a: Code, others: Sequence[Code]) -> list[HeavyChange]:
+        """:meth:`compare` of ``a`` with each of ``others``."""
+        return [self.compare(a, b) for b in others]
+
+
+@hookimpl
+def viewatlas_register_heavy_change(registry: Registry) -> None:
+    """Register the heavy-change test ``overlap``."""
+    registry.add(
+        "overlap",
+        Overlap,
+        options=OverlapOptions,
+        summary="the weighted share of each view's outline the other leaves unexplained (ICP)",
+        capabilities=("deterministic",),
+    )
+
+
+__all__ = ["Overlap", "OverlapOptions"]
