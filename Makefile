@@ -22,8 +22,8 @@ demo: $(STAMP)
 test: lint typecheck contracts unit
 
 lint: $(STAMP)
-	$(BIN)/ruff check framework plugins tests bench docs
-	$(BIN)/ruff format --check framework plugins tests bench docs
+	$(BIN)/ruff check framework plugins tests bench docs scripts
+	$(BIN)/ruff format --check framework plugins tests bench docs scripts
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import gzip
 import json
 import math
@@ -181,8 +182,22 @@ def test_replay_of_the_intel_log(replayed: Path) -> None:
     run = json.loads((replayed / "run.json").read_text())
     assert run["plugins"]["replay"][0]["name"] == "carmen"
     config = tomllib.loads((replayed / "config.toml").read_text())
-    assert config["loop_filters"]["use"] == ["uniformity"]  # the named config laser-logs
+    # the named config laser-logs: outlines, scan matching, no compass
+    assert config["loop_filters"]["use"] == ["uniformity", "signature"]
+    assert config["inverse_memory"]["use"] == "scan-match"
+    assert config["heavy_change"]["use"] == "overlap"
     assert config["compass"]["enabled"] is False
+    # every closure candidate tested is in closures.csv, judged by the reference
+    with (replayed / "closures.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == report["closures_tested"] > 0
+    assert sum(int(r["accepted"]) for r in rows) == report["loop_closures"]
+    assert {r["correct"] for r in rows} <= {"0", "1"}
+    curve = report["pr_curve"]
+    assert curve["operating_point"] == config["learner"]["closure_min_matches"]
+    assert all(0.0 <= p["precision"] <= 1.0 for p in curve["points"] if p["precision"] is not None)
+    assert (replayed / "pr.png").stat().st_size > 0
+    assert report["warnings"] == []
 
 
 def test_a_replayed_model_answers_routes_but_not_navigate(

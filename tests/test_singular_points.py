@@ -308,7 +308,10 @@ def test_two_noise_draws_at_the_same_pose_agree_along_the_paper_loop() -> None:
     [
         ({"step_rel": -0.1}, "option 'step_rel' must be >= 0, not -0.1"),
         ({"split_tol_rel": math.nan}, "option 'split_tol_rel' must be a finite number"),
-        ({"min_face_beams": 0}, "option 'min_face_beams' must be an integer >= 1, not 0"),
+        (
+            {"min_face_beams": 0},
+            "option 'min_face_beams' must be an integer from 1 to 65536, not 0",
+        ),
         ({"angle_min_deg": 180.0}, "option 'angle_min_deg' must be below 180"),
         (
             {"split_tol_abs": 0.0, "split_tol_rel": 0.0},

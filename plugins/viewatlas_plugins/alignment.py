@@ -19,7 +19,8 @@ fourth point of ``b``, and the one with the most inliers is refined with all poi
 **Why numba.** An ICP iteration is a handful of small array operations. In numpy, with about
 12 calls an iteration on 64 x 64 points, one alignment cost 0.9 to 1.9 ms on the development
 machine, so the per-step path (THC and TR each align once or more) ran at well under 1000
-scans a second. The same loop compiled by numba costs about 20 to 40 µs (``bench/replay.py``).
+scans a second. The same loop compiled by numba costs 0.1 to 0.3 ms with a grid of starts,
+and one ICP of 96 x 96 points well under 0.1 ms.
 """
 
 from __future__ import annotations

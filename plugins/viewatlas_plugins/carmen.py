@@ -24,6 +24,9 @@ It reads ``FLASER`` and ``ROBOTLASER1`` scans and ``ODOM`` lines, with the conve
   - Without an ``ODOM`` line between two scans, ``O[k]`` is scan ``k``'s own odometry pose.
 - **Reference pose.** It is the scan's ``x y theta`` (``FLASER``) or the robot pose
   (``ROBOTLASER1``): the corrected pose in a corrected log, which goes to the evaluator only.
+  In a raw log that pose is the odometry itself (the ``ODOM`` line before the scan holds it
+  exactly); when :data:`ECHO_SHARE` of the first :data:`ECHO_SCANS` scans echo it so, the
+  log has no reference and the scans carry none (give ``--reference FILE``).
 
 Other messages (``PARAM``, ``NEFF``, ``SYNC``, ``RLASER``, ...) are ignored.
 """
@@ -238,6 +241,25 @@ class _Record:
     reference: Pose
     increment: tuple[float, float, float]
     stamp: float
+    echo: bool = False
+    """Whether the scan's pose equals the ``ODOM`` line just before it: raw odometry, not a
+    reference."""
+    after_odom: bool = False
+    """Whether an ``ODOM`` line came between the previous scan and this one."""
+
+
+ECHO_SCANS = 200
+"""How many first scans decide whether a log's scan poses are only its odometry."""
+
+ECHO_SHARE = 0.95
+"""A log is raw (its scan poses are odometry, no reference) when this share of its first
+:data:`ECHO_SCANS` scans that follow an ``ODOM`` line carry that line's pose exactly."""
+
+
+def _echoes(records: list[_Record]) -> bool:
+    """Whether the scan poses of these records are the odometry (a raw log)."""
+    followed = [r for r in records if r.after_odom]
+    return bool(followed) and sum(r.echo for r in followed) >= ECHO_SHARE * len(followed)
 
 
 def _read_ahead(records: Iterator[_Record]) -> list[_Record]:
@@ -290,6 +312,9 @@ class CarmenLog:
         self.skip_bad = context.skip_bad
         self._skipped = 0
         self.beam_evidence: BeamEvidence | None = None
+        self.has_reference = True
+        """Whether the scans' poses are a reference (``False`` for a raw log, whose scan
+        poses are its odometry): known once :meth:`scans` has started."""
         """How the ``FLASER`` bearings were chosen (set while :meth:`scans` reads), or ``None``
         before, and for a log without ``FLASER`` lines."""
 
@@ -335,6 +360,10 @@ class CarmenLog:
         if convention == "auto":
             ahead = _read_ahead(records)
             convention = self._weigh(ahead)
+        if len(ahead) < ECHO_SCANS:
+            ahead += list(itertools.islice(records, ECHO_SCANS - len(ahead)))
+        # a raw log's scan poses are its odometry: the evaluator must not take them for truth
+        self.has_reference = not _echoes(ahead[:ECHO_SCANS])
         bearings: dict[int, NDArray[np.float64]] = {}
         for index, record in enumerate(itertools.chain(ahead, records)):
             beam_layout = record.bearings
@@ -346,7 +375,8 @@ class CarmenLog:
                         self.beam_evidence = _stated(beams, convention)
                 beam_layout = bearings[beams].copy()
             view = View(record.ranges, beam_layout, record.max_range, "inf", None)
-            yield Scan(index, record.where, view, record.increment, record.reference, record.stamp)
+            reference = record.reference if self.has_reference else None
+            yield Scan(index, record.where, view, record.increment, reference, record.stamp)
 
     def _weigh(self, ahead: list[_Record]) -> str:
         """Choose the FLASER convention from the scans read ahead; record the evidence."""
@@ -402,9 +432,24 @@ class CarmenLog:
                 else:
                     after = last_odom if last_odom is not None else odometry_pose
                     increment = between(previous_odometry, after)
+                after_odom = last_odom is not None
+                echo = last_odom is not None and all(
+                    abs(u - v) <= 1e-6
+                    for u, v in zip(
+                        last_odom, (reference.x, reference.y, reference.heading), strict=True
+                    )
+                )
                 previous_odometry, last_odom = odometry_pose, None
                 yield _Record(
-                    f"line {number}", ranges, bearings, max_range, reference, increment, stamp
+                    f"line {number}",
+                    ranges,
+                    bearings,
+                    max_range,
+                    reference,
+                    increment,
+                    stamp,
+                    echo,
+                    after_odom,
                 )
 
     def _flaser(self, fields: list[str]) -> _Parsed:

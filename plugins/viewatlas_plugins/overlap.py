@@ -22,7 +22,8 @@ simulator's clean polygons; on a real laser scan, clutter makes the singular poi
 
 Views with fewer than ``min_points`` points each cannot be aligned: all their points are
 unexplained (two equal codes are never a heavy change). The prescription is empty: this test
-edits no string.
+edits no string. Codes without an outline (``view_encoder.outline_points = 0``) are a
+configuration error, said in one sentence.
 
 Example:
     >>> import math
@@ -152,8 +153,11 @@ class Overlap:
             return HeavyChange(False, 0.0)
         o = self.options
         pa, pb = outline(a), outline(b)
-        pa = np.zeros((0, 2)) if pa is None else pa
-        pb = np.zeros((0, 2)) if pb is None else pb
+        if pa is None or pb is None:
+            raise ConfigError(
+                f"{_WHERE} compares outlines, and the view encoder keeps none: set "
+                f"view_encoder.outline_points (for example 96)."
+            )
         if len(pa) < o.min_points or len(pb) < o.min_points:
             lost_a = np.ones(len(pa), dtype=np.bool_)
             lost_b = np.ones(len(pb), dtype=np.bool_)

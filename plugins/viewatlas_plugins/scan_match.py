@@ -255,8 +255,10 @@ class ScanMatch:
             and -tol * self.max_move <= command.move < self.max_move * (1.0 + tol)
             and abs(fit.sideways) <= o.sideways_fraction * self.max_move
         )
-        back = round(fit.overlap_back * (0 if a.outline is None else len(a.outline)))
-        matched = min(fit.inliers, back)
+        assert fit.masks is not None
+        (in_a, seen_a), (in_b, seen_b) = fit.masks
+        # points explained both ways, among those the other view can see
+        matched = int(min((in_a & seen_a).sum(), (in_b & seen_b).sum()))
         return Reachability(ok, command, fit.rms, matched, fit.sideways)
 
     def state(self) -> dict[str, Any]:

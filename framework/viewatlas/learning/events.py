@@ -84,7 +84,9 @@ class ClosureTested:
         reachable: TR's decision.
         matched: how many singular points (or outline points) TR matched.
         residual: TR's residual (``inf`` without an estimate).
-        accepted: whether the closure was made with this candidate.
+        accepted: whether the learner accepted this candidate: the closure was made with it
+            or, with ``learner.closure_confirm``, it became the candidate the following views
+            must confirm (which they may not).
     """
 
     step: int

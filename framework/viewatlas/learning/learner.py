@@ -91,12 +91,14 @@ class LearnerOptions:
         closure_search: when the learner searches for a loop closure: after a heavy change
             that no exit explains (``"heavy-change"``, the paper), or also whenever VIEWS grows
             without a heavy change (``"new-view"``: the place is new to CN, maybe not to ATLAS).
-        closure_confirm: a loop closure found after a heavy change is made only once this
-            many following views confirm it (0: at once, the paper). A view confirms when TR
-            reaches it from the candidate RV with a motion that agrees with the candidate's
-            first estimate composed with the commands executed since (within
-            ``confirm_tolerance`` of the command limits). One view that does not confirm drops
-            the candidate. Needs the command limits (``Learner(limits=...)``).
+        closure_confirm: a loop closure found is made only once this many following views
+            confirm it (0: at once, the paper). A view confirms when TR reaches it from the
+            candidate RV, or from an RV the view graph leads to from it, with a motion that
+            agrees with the candidate's first estimate composed with the commands executed
+            since (within ``confirm_tolerance`` of the command limits). A view TR places
+            elsewhere drops the candidate, and so does travelling two confirmations' spacing
+            without an agreeing view. Needs the command limits (``Learner(limits=...)``). A
+            candidate still waiting is not part of :meth:`state`.
         confirm_tolerance: the agreement a confirming view needs, as a fraction of the command
             limits (position against the move limit, heading against the turn limit).
         confirm_spacing: a confirmation counts once the robot has moved this many move limits
