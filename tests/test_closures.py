@@ -100,13 +100,14 @@ def test_rows_are_recorded_from_the_learners_signal(tmp_path: Path) -> None:
             "candidate_neighbourhood",
             "score",
             "tr_reachable",
+            "eligible",
             "matched",
             "residual",
             "accepted",
             "correct",
         )
     )
-    assert rows == [["9", "0", "0", "0", "0.0000", "1", "3", "0.0000", "1", "1"]]
+    assert rows == [["9", "0", "0", "0", "0.0000", "1", "1", "3", "0.0000", "1", "1"]]
 
 
 def test_no_listener_no_report() -> None:
@@ -142,7 +143,7 @@ def hand_made(with_reference: bool = True) -> ClosureLog:
 
     def tested(scan: int, rv: int, reachable: bool, matched: int, accepted: bool) -> None:
         residual = 0.01 * matched if reachable else math.inf
-        event = ClosureTested(scan, rv, 0, 0.5, reachable, matched, residual, accepted)
+        event = ClosureTested(scan, rv, 0, 0.5, reachable, reachable, matched, residual, accepted)
         model.closure_tested.emit(event)
 
     tested(10, 1, True, 5, True)  # right, accepted

@@ -82,6 +82,8 @@ class ClosureTested:
         neighbourhood: its neighbourhood.
         score: THC's score of the pair (the weighted editorial prescription).
         reachable: TR's decision.
+        eligible: whether it passed every test of a closure but the final threshold on the
+            matched points (TR reaches it, within ``learner.closure_max_turn_deg``).
         matched: how many singular points (or outline points) TR matched.
         residual: TR's residual (``inf`` without an estimate).
         accepted: whether the learner accepted this candidate: the closure was made with it
@@ -94,6 +96,7 @@ class ClosureTested:
     neighbourhood: int
     score: float
     reachable: bool
+    eligible: bool
     matched: int
     residual: float
     accepted: bool

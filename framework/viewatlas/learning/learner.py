@@ -579,12 +579,13 @@ class Learner:
                 break
             vid = int(candidates.ids[position])
             answer = self.memory.reachable(self.atlas.code(vid), code)
-            accepted = (
+            # every test but the final threshold on the matched points
+            eligible = (
                 answer.reachable
-                and answer.matched >= least
                 and answer.command is not None
                 and abs(answer.command.turn) <= self._closure_turn
             )
+            accepted = eligible and answer.matched >= least
             if report:
                 self.closure_tested.emit(
                     ClosureTested(
@@ -593,6 +594,7 @@ class Learner:
                         self.atlas.views.owner_of(vid),
                         float(decisions[position].score),
                         answer.reachable,
+                        eligible,
                         answer.matched,
                         answer.residual,
                         accepted,

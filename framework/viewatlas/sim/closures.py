@@ -6,10 +6,11 @@ the step, the old RV, THC's score, TR's decision, the points TR matched, whether
 accepted). This observer, on the evaluator's side, adds what the reference poses say: whether
 the candidate shows the same place as the current scan.
 
-**The curve.** A search accepts the first candidate, in the order tried, that TR reaches with
-at least ``closure_min_matches`` matched points. The curve varies that final threshold ``m``
-over every value seen: at ``m`` a search accepts the first reachable candidate with at least
-``m`` matches. Precision is the share of accepted closures that are correct; recall is the
+**The curve.** A search accepts the first candidate, in the order tried, that passes every
+test (``eligible``: TR reaches it, within ``closure_max_turn_deg``) with at least
+``closure_min_matches`` matched points. The curve varies that final threshold ``m`` over every
+value seen: at ``m`` a search accepts the first eligible candidate with at least ``m``
+matches. Precision is the share of accepted closures that are correct; recall is the
 share of searches made at a revisit (a scan that shows a place seen at least ``revisit_gap``
 scans earlier) that accepted a correct closure. The learner's own threshold is the operating
 point. Raising ``m`` above TR's own demand is all the curve shows: candidates TR refused are
@@ -40,6 +41,7 @@ COLUMNS = (
     "candidate_neighbourhood",
     "score",
     "tr_reachable",
+    "eligible",
     "matched",
     "residual",
     "accepted",
@@ -93,6 +95,7 @@ class ClosureLog:
                         row.neighbourhood,
                         f"{row.score:.4f}",
                         int(row.reachable),
+                        int(row.eligible),
                         row.matched,
                         f"{row.residual:.4f}" if math.isfinite(row.residual) else "inf",
                         int(row.accepted),
@@ -104,14 +107,14 @@ class ClosureLog:
 
     def pr_curve(self) -> dict[str, Any] | None:
         """The precision-recall curve over the final threshold, or ``None`` without a
-        reference or without any reachable candidate."""
+        reference or without any eligible candidate."""
         if self.same_place is None or self.revisit is None:
             return None
         correct = self.correct()
         searches: dict[int, list[tuple[int, bool]]] = {}
         for row, ok in zip(self.rows, correct, strict=True):
             tried = searches.setdefault(row.step, [])
-            if row.reachable:
+            if row.eligible:
                 tried.append((row.matched, bool(ok)))
         thresholds = sorted({m for tried in searches.values() for m, _ in tried})
         if not thresholds:
