@@ -176,6 +176,8 @@ def test_replay_of_the_intel_log(replayed: Path) -> None:
     assert report["loop_closure_precision"] >= 0.95  # the target; 1.0 measured
     assert report["revisits"] > 50  # Intel revisits its corridors many times
     assert 0.0 <= report["revisit_recall"] <= 1.0
+    assert report["views_per_neighbourhood"] == report["views"] / report["neighbourhoods_active"]
+    assert 0.0 <= report["neighbourhood_extent_p90_m"] < 20.0  # a place, not the building
     outputs = ("model.json", "stats.csv", "stats.png", "replay.png", "atlas.png", "range.png")
     for name in (*outputs, "config.toml", "run.json"):
         assert (replayed / name).stat().st_size > 0

@@ -41,6 +41,7 @@ from viewatlas.config import Config
 from viewatlas.contracts import Command, CommandLimits, CommandPair
 from viewatlas.errors import LogError
 from viewatlas.host import PluginHost
+from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
@@ -191,6 +192,20 @@ class ReplayTruth(EventJudge):
             ]
             known = bool(steps) and bool(self._near(self.poses[[step]], self.poses[steps]).any())
         self.recalled[step] = known
+
+    def extent_p90(self, atlas: Atlas) -> float | None:
+        """The 0.9 quantile over the neighbourhoods of ``atlas`` of their extent: the largest
+        distance between the reference positions of two of their RVs (0 for one RV; RVs of
+        unknown pose take no part). ``None`` without a reference pose."""
+        if not self.known.any():
+            return None
+        extents = []
+        for n in atlas:
+            steps = [s for v in n.views if self.known[s := atlas.views.step_of(v)]]
+            p = self.poses[steps, :2]
+            d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+            extents.append(float(d.max()) if len(steps) > 1 else 0.0)
+        return float(np.quantile(extents, 0.9)) if extents else None
 
     def report(self) -> dict[str, Any]:
         """The measures of the replay so far: the learner's loop closures and merges, and
@@ -416,8 +431,10 @@ class ReplayRun:
             if self.statistics.rows
             else len(atlas),
             "neighbourhoods_active": len(atlas),
+            "views_per_neighbourhood": len(atlas.views) / max(1, len(atlas)),
         }
         report.update(self.truth.report())
+        report["neighbourhood_extent_p90_m"] = self.truth.extent_p90(atlas)
         report["closures_tested"] = len(self.closure_log.rows)
         report["pr_curve"] = self.closure_log.pr_curve()
         report["command_limits"] = {
