@@ -14,7 +14,7 @@ simulator's clean polygons; on a real laser scan, clutter makes the singular poi
    within ``tolerance + range_fraction * r``. A point that falls outside the other view's
    field of view under the alignment costs nothing: it entered or left the field of view.
 3. **Weigh.** Each unexplained point costs ``min(1, (near_range / r) ** range_power)``: near
-   objects appearing or vanishing cost most, far ones little (DESIGN section 7's weighting,
+   objects appearing or vanishing cost most, far ones little (the weighting of ``levenshtein``,
    on points instead of symbols).
 4. **Decide.** The score is the larger of the two views' unexplained costs, each divided by
    that view's number of points: a share in ``[0, 1]``. Heavy change when it exceeds
@@ -166,7 +166,7 @@ class Overlap:
             fit = align(pa, pb, self._starts, o.iterations, o.tolerance, o.range_fraction, fov)
             assert fit.masks is not None
             (in_a, seen_a), (in_b, seen_b) = fit.masks
-            # what left or entered the field of view costs nothing (DESIGN section 7)
+            # what left or entered the field of view costs nothing (levenshtein's edge zone)
             lost_a, lost_b = seen_a & ~in_a, seen_b & ~in_b
         score = max(self._cost(pa, lost_a), self._cost(pb, lost_b))
         return HeavyChange(score > o.threshold, score)
