@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from rooms import cast
 from viewatlas.contracts import (
     Candidates,
     Code,
@@ -79,18 +80,7 @@ WALLS = _walls()
 
 def ranges(x: float, y: float, heading: float) -> NDArray[np.float64]:
     """The range along every beam from a pose to the nearest wall (``inf``: none in range)."""
-    angle = BEARINGS + heading
-    dx, dy = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    x0, y0, x1, y1 = (WALLS[:, k][None, :] for k in range(4))
-    ex, ey = x1 - x0, y1 - y0
-    denom = dx * ey - dy * ex
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = ((x0 - x) * ey - (y0 - y) * ex) / denom
-        u = ((x0 - x) * dy - (y0 - y) * dx) / denom
-    hit = (np.abs(denom) > 1e-12) & (t > 1e-9) & (u >= 0.0) & (u <= 1.0)
-    r = np.where(hit, t, np.inf).min(axis=1)
-    r[r > MAX_RANGE] = np.inf
-    return r
+    return cast(x, y, heading, WALLS, beams=len(BEARINGS), max_range=MAX_RANGE)[1]
 
 
 def room_view(pose: tuple[float, float, float]) -> View:
