@@ -30,7 +30,7 @@ Usage, from the repository root (the commands that made ``tests/data/``)::
 
 The outputs are ``OUT/<stem>-cut.clf.gz`` and ``OUT/<stem>-cut.reference.txt``, where
 ``<stem>`` is the log's name without ``.clf.gz`` (or ``.log.gz``, ``.gz``, ``.clf``,
-``.log``). Standard library and numpy only.
+``.log``). It runs with the project's interpreter (``.venv/bin/python``).
 """
 
 from __future__ import annotations
@@ -40,15 +40,16 @@ import gzip
 import io
 import json
 import math
-import os
 import sys
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
+
+from viewatlas.atomic import atomic_path
+from viewatlas_plugins.carmen import open_log
 
 SCAN_KINDS = ("FLASER", "ROBOTLASER1")
 """The messages that are scans (each one is a scan index)."""
@@ -93,15 +94,9 @@ class Reference:
 
 
 def open_text(path: Path) -> Iterator[str]:
-    """The lines of a plain or gzip text file (gzip is told by its first two bytes)."""
-    with path.open("rb") as raw:
-        magic = raw.read(2)
-    if magic == b"\x1f\x8b":
-        with gzip.open(path, "rt", encoding="utf-8") as text:
-            yield from text
-    else:
-        with path.open(encoding="utf-8") as text:
-            yield from text
+    """The lines of a plain or gzip text file (the ``carmen`` reader's own opening)."""
+    with open_log(path) as text:
+        yield from text
 
 
 def scan_stamp(fields: list[str]) -> float:
@@ -198,18 +193,8 @@ def revisits(
 
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file renamed onto it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as out:
-            out.write(data)
-            out.flush()
-            os.fsync(out.fileno())
-        os.chmod(name, 0o644)
-        os.replace(name, path)
-    finally:
-        if os.path.exists(name):
-            os.unlink(name)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def gzipped(text: str) -> bytes:

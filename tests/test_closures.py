@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
-from viewatlas.contracts import Code, Command, HeavyChange, Reachability, View
+from places import AheadMemory, LetterChange, PlaceEncoder, view
+from viewatlas.contracts import Command
 from viewatlas.learning.events import ClosureTested, ViewAdded
 from viewatlas.learning.learner import Learner
 from viewatlas.sim.closures import COLUMNS, ClosureLog
@@ -20,54 +19,8 @@ from viewatlas.sim.closures import COLUMNS, ClosureLog
 # -- a learner on a corridor of places (as in test_learner.py) ---------------------------------
 
 
-class PlaceEncoder:
-    """A view is a place letter (ranges[0]) and a position along it (ranges[1])."""
-
-    def encode(self, v: View) -> Code:
-        place, position = int(v.ranges[0]), float(v.ranges[1])
-        descriptors = np.array([[0.0, position]] * 3, dtype=np.float32)
-        return Code(chr(65 + place) * 3, descriptors, fov=1.0, max_range=100.0)
-
-
-class LetterChange:
-    """THC: a change of letter is heavy."""
-
-    def compare(self, a: Code, b: Code) -> HeavyChange:
-        heavy = a.symbols != b.symbols
-        return HeavyChange(heavy, float(heavy), (("replace", 0, 0),) if heavy else ())
-
-    def compare_many(self, a: Code, others: Sequence[Code]) -> list[HeavyChange]:
-        return [self.compare(a, b) for b in others]
-
-
-class AheadMemory:
-    """TR: the same place, up to 1.5 positions ahead, matching 3 points."""
-
-    def train(self, pairs: Sequence[Any]) -> None:
-        pass
-
-    def estimate(self, a: Code, b: Code) -> Command | None:
-        return Command(0.0, float(b.ranges[0] - a.ranges[0]))
-
-    def reachable(self, a: Code, b: Code) -> Reachability:
-        command = self.estimate(a, b)
-        assert command is not None
-        ok = a.symbols == b.symbols and 0.0 <= command.move <= 1.5
-        return Reachability(ok, command, 0.0, 3)
-
-    def state(self) -> dict[str, Any]:
-        return {}
-
-    def load_state(self, state: Any) -> None:
-        pass
-
-
 def learner() -> Learner:
     return Learner(PlaceEncoder(), LetterChange(), AheadMemory())
-
-
-def view(place: int, position: float) -> View:
-    return View(np.array([float(place), position]), np.array([-0.5, 0.5]), 100.0)
 
 
 def test_rows_are_recorded_from_the_learners_signal(tmp_path: Path) -> None:

@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from places import DropFirst
 from rooms import cast
 from viewatlas.contracts import (
-    Candidates,
     Code,
     Command,
     CommandLimits,
@@ -439,19 +439,6 @@ class Motion:
 
     def load_state(self, state: Any) -> None:
         pass
-
-
-class DropFirst:
-    """A loop filter that keeps no candidate in its first ``n`` calls."""
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-
-    def select(self, current: Code, current_step: int, candidates: Candidates) -> Any:
-        self.n -= 1
-        if self.n >= 0:
-            return np.empty(0, dtype=np.intp)
-        return np.arange(len(candidates), dtype=np.intp)
 
 
 @dataclass

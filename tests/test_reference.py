@@ -20,9 +20,10 @@ from viewatlas.errors import LogError
 from viewatlas.host import PluginHost
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
 from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.sim.pose import between
 from viewatlas.sim.reference import read_reference
 from viewatlas.sim.replay_run import ReplayTruth
-from viewatlas_plugins.carmen import between, sample_drive
+from viewatlas_plugins.carmen import sample_drive
 from viewatlas_plugins.rosbag import RosBag
 
 DATA = Path(__file__).parent / "data"

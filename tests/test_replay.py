@@ -19,8 +19,8 @@ from viewatlas.host import PluginHost
 from viewatlas.learning.geography import gt_model
 from viewatlas.learning.model import load_model
 from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.sim.pose import between, compose
 from viewatlas.sim.replay_run import command_of, log_limits
-from viewatlas_plugins.carmen import between, compose
 
 INTEL = Path(__file__).parent / "data" / "intel-corrected.log.gz"
 

@@ -28,8 +28,7 @@ from rosbags.typesys.store import Typestore
 from viewatlas.errors import ConfigError, LogError
 from viewatlas.host import PluginHost
 from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
-from viewatlas.sim.pose import wrap_angle
-from viewatlas_plugins.carmen import between, compose
+from viewatlas.sim.pose import between, compose, wrap_angle
 from viewatlas_plugins.rosbag import LASER_SCAN, ODOMETRY, POSE_STAMPED, RosBag
 
 _HERE = Path(__file__).parent

@@ -59,7 +59,7 @@ from viewatlas.sim.log_checks import (
     round_candidate,
     weigh_bearings,
 )
-from viewatlas.sim.pose import Pose, wrap_angle
+from viewatlas.sim.pose import Pose, between
 
 FlaserConvention = Literal["auto", "half-open", "both-ends"]
 """How ``FLASER`` bearings are laid out: chosen from the log's scans, or one of the two."""
@@ -87,23 +87,6 @@ class CarmenOptions:
 
     max_range: float = 40.0
     flaser_convention: FlaserConvention = "auto"
-
-
-def compose(
-    a: tuple[float, float, float], b: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    """The SE(2) pose ``a o b``: ``b`` expressed in ``a``'s frame, taken to the world."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
-def between(
-    a: tuple[float, float, float], b: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    """The SE(2) increment ``inverse(a) o b``: pose ``b`` in ``a``'s frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2]))
 
 
 def no_returns(readings: NDArray[np.float64], max_range: float) -> NDArray[np.float64]:
@@ -552,8 +535,6 @@ __all__ = [
     "CarmenOptions",
     "FlaserConvention",
     "SampleScan",
-    "between",
-    "compose",
     "flaser_bearings",
     "no_returns",
     "open_log",

@@ -52,8 +52,8 @@ from viewatlas.errors import ConfigError, LogError
 from viewatlas.hookspecs import hookimpl
 from viewatlas.registry import Registry
 from viewatlas.sim.contracts import ReplayContext, Scan
-from viewatlas.sim.pose import Pose
-from viewatlas_plugins.carmen import between, no_returns, sample_drive
+from viewatlas.sim.pose import Pose, between
+from viewatlas_plugins.carmen import no_returns, sample_drive
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 """The message type of ``scan_topic``."""

@@ -469,15 +469,14 @@ class Learner:
     def _loop_closure(self, code: Code) -> bool:
         """Search for a loop closure of CV outside CN: close it now and return ``True``, or,
         with ``closure_confirm``, keep the candidate for the next views to confirm."""
-        closure = self.search_loop_closure(code, exclude=self.cn)
-        if closure is None:
+        found = self._closure_candidate(code, exclude=self.cn)
+        if found is None:
             return False
+        closure, answer = found
         if not self.options.closure_confirm:
             self._close_loop(closure, code)
             return True
-        answer = self.memory.reachable(self.atlas.code(closure), code)
-        if answer.command is not None:
-            self._pending = PendingClosure.first(closure, answer)
+        self._pending = PendingClosure.first(closure, answer)  # accepted: it has a command
         return False
 
     def _confirm(self, pending: PendingClosure, command: Command, code: Code) -> str | None:
@@ -558,6 +557,17 @@ class Learner:
         """An old RV, outside neighbourhood ``exclude``, that closes a loop with CV, kept by
         ``filters`` (default: the learner's loop filters) and matched by TR on at least
         ``min_matches`` singular points (default: ``options.closure_min_matches``)."""
+        found = self._closure_candidate(code, exclude, filters, min_matches)
+        return None if found is None else found[0]
+
+    def _closure_candidate(
+        self,
+        code: Code,
+        exclude: int | None,
+        filters: Sequence[LoopFilter] | None = None,
+        min_matches: int | None = None,
+    ) -> tuple[int, Reachability] | None:
+        """:meth:`search_loop_closure`, with TR's answer for the RV found."""
         owner = self.atlas.views.owner
         candidates = self.atlas.views.candidates(owner != (-1 if exclude is None else exclude))
         for loop_filter in self.filters if filters is None else filters:
@@ -601,7 +611,7 @@ class Learner:
                     )
                 )
             if accepted:
-                return vid
+                return vid, answer
         return None
 
     def _close_loop(self, old_view: int, code: Code) -> None:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.sim.contracts import Scan
+from viewatlas.sim.pose import compose
 
 ODOMETRY_ZERO_SHARE = 0.5
 """``odometry-zero`` is raised when more than this share of the increments are exactly zero.
@@ -227,13 +228,6 @@ class BeamEvidence:
 # -- the bearing evidence ------------------------------------------------------------------
 
 
-def _compose(
-    a: tuple[float, float, float], b: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], a[2] + b[2])
-
-
 def motion_pairs(
     increments: Sequence[tuple[float, float, float]],
     usable: Sequence[bool] | None = None,
@@ -262,7 +256,7 @@ def motion_pairs(
             if ok:
                 start, motion = k, (0.0, 0.0, 0.0)
             continue
-        motion = _compose(motion, increment)
+        motion = compose(motion, increment)
         if ok and (math.hypot(motion[0], motion[1]) >= move or abs(motion[2]) >= turn):
             pairs.append((start, k, motion))
             if len(pairs) >= count:

@@ -54,6 +54,7 @@ from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, traje
 from viewatlas.sim.evaluation import EventJudge
 from viewatlas.sim.learn_run import build_components
 from viewatlas.sim.log_checks import beam_evidence_of, inspect_scans, print_warnings
+from viewatlas.sim.pose import compose
 from viewatlas.sim.reference import read_reference
 from viewatlas.sim.training import memory_error
 
@@ -379,9 +380,9 @@ class ReplayRun:
                     for s in self.scans
                 ]
             ).reshape(-1, 3)
-            source, path = "log", self.log
-            kinds = {"pose": int(np.isfinite(poses).all(axis=1).sum())}
+            source, path, kinds = "log", self.log, {}
         count = int(np.isfinite(poses).all(axis=1).sum())
+        kinds = kinds or {"pose": count}
         info = {"source": source, "path": str(path), "poses": count, "kinds": kinds}
         self.reference_info = info if count else None
         return poses
@@ -390,13 +391,10 @@ class ReplayRun:
         """The dead-reckoned trajectory: the scans' odometry increments composed from
         ``(0, 0, 0)`` (rows ``x, y, theta``), what ``replay.png`` draws without a reference."""
         track = np.zeros((len(self.scans), 3))
-        x = y = theta = 0.0
+        pose = (0.0, 0.0, 0.0)
         for k, scan in enumerate(self.scans[1:], 1):
-            dx, dy, dtheta = scan.odometry
-            c, s = math.cos(theta), math.sin(theta)
-            x, y = x + c * dx - s * dy, y + s * dx + c * dy
-            theta = (theta + dtheta + math.pi) % (2 * math.pi) - math.pi
-            track[k] = (x, y, theta)
+            pose = compose(pose, scan.odometry)
+            track[k] = pose
         return track
 
     def _train(self, codes: list[Any], commands: list[Command], every: int) -> None:
