@@ -31,11 +31,11 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.config import load_config
+from viewatlas.core.config import load_config
 from viewatlas.host import PluginHost
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.session import Session
-from viewatlas.sim.world import load_world
+from viewatlas.runs.session import Session
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import load_world
 from viewatlas_plugins.camera_cv import CameraCV
 
 POSES = 100

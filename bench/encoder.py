@@ -39,14 +39,14 @@ import numpy as np
 from rapidfuzz.distance import Levenshtein
 from tqdm import tqdm
 
-from viewatlas.config import load_config
-from viewatlas.contracts import Code, ComponentContext, View, ViewEncoder
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import Code, ComponentContext, View, ViewEncoder
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
-from viewatlas.seeding import rng_for
-from viewatlas.sim.drivers import make_driver
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.session import Session
-from viewatlas.sim.world import load_world
+from viewatlas.runs.session import Session
+from viewatlas.world.drivers import make_driver
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import load_world
 
 ENCODER = "singular-points"
 NOISE_REL = 0.01

@@ -60,14 +60,14 @@ from rapidfuzz import process
 from rapidfuzz.distance import Levenshtein as RapidLevenshtein
 from tqdm import tqdm
 
-from viewatlas.config import load_config
-from viewatlas.contracts import Code, CommandLimits, ComponentContext
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import Code, CommandLimits, ComponentContext
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
-from viewatlas.seeding import rng_for
-from viewatlas.sim.drivers import LoopDriver, make_driver
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.session import Session
-from viewatlas.sim.world import World, load_world
+from viewatlas.runs.session import Session
+from viewatlas.world.drivers import LoopDriver, make_driver
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import World, load_world
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
 SIZES = (1000, 10000, 100000)

@@ -21,12 +21,12 @@ import time
 from pathlib import Path
 from tempfile import mkdtemp
 
-from viewatlas.config import load_config
+from viewatlas.core.config import load_config
 from viewatlas.host import PluginHost
-from viewatlas.sim.drivers import make_driver
-from viewatlas.sim.learn_run import LearnRun
-from viewatlas.sim.session import Session
-from viewatlas.sim.world import load_world
+from viewatlas.runs.learn import LearnRun
+from viewatlas.runs.session import Session
+from viewatlas.world.drivers import make_driver
+from viewatlas.world.world import load_world
 
 
 def sensing_only(laps: int) -> tuple[int, float]:

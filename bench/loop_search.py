@@ -23,14 +23,14 @@ import time
 
 import numpy as np
 
-from viewatlas.config import load_config
-from viewatlas.contracts import ALPHABET, Code
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import ALPHABET, Code
 from viewatlas.host import PluginHost
 from viewatlas.learning.learner import Learner, LearnerOptions
-from viewatlas.sim.learn_run import build_components
-from viewatlas.sim.session import Session
-from viewatlas.sim.training import collect_pairs
-from viewatlas.sim.world import load_world
+from viewatlas.runs.learn import build_components
+from viewatlas.runs.session import Session
+from viewatlas.runs.training import collect_pairs
+from viewatlas.world.world import load_world
 
 SIZES = (1000, 10000, 100000)
 

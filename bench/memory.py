@@ -5,7 +5,7 @@ On the paper world with the configured sensor (181 beams by default) and encoder
 
 * collects the training pairs (``training.pairs``, 3000) and held-out pairs
   (``training.held_out``, 500) exactly as ``viewatlas learn`` does
-  (:func:`viewatlas.sim.training.collect_pairs`, seeds ``rng_for(seed, "training")`` and
+  (:func:`viewatlas.runs.training.collect_pairs`, seeds ``rng_for(seed, "training")`` and
   ``rng_for(seed, "held-out")``), and times the training;
 * measures the memory's RMS turn (degrees) and move (fraction of the largest move) errors on
   the held-out pairs, and the share of pairs without an estimate; the baseline averages the
@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from viewatlas.config import load_config
-from viewatlas.contracts import (
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import (
     Code,
     Command,
     CommandLimits,
@@ -47,11 +47,11 @@ from viewatlas.contracts import (
     MemoryContext,
     ViewEncoder,
 )
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
-from viewatlas.seeding import rng_for
-from viewatlas.sim.session import Session
-from viewatlas.sim.training import collect_offset_pairs, collect_pairs, memory_error
-from viewatlas.sim.world import load_world
+from viewatlas.runs.session import Session
+from viewatlas.runs.training import collect_offset_pairs, collect_pairs, memory_error
+from viewatlas.world.world import load_world
 
 TR_PAIRS = 500
 """Pairs of each kind the test on reachability is measured on."""

@@ -1,6 +1,6 @@
 """Benchmark of ``viewatlas replay`` on a dense laser log beside reading and encoding alone.
 
-It times the full replay of a recorded log (:class:`~viewatlas.sim.replay_run.ReplayRun`'s
+It times the full replay of a recorded log (:class:`~viewatlas.runs.replay.ReplayRun`'s
 stages: read the log, train the inverse memory on the log's pairs, learn VIEWS and ATLAS), with
 the named config ``laser-logs`` unchanged, and beside it, in the same run, the sensing-free
 baseline: the replay source's ``scans()`` and the view encoder's ``encode`` of each view, and
@@ -30,12 +30,12 @@ from typing import Any
 
 from tqdm import tqdm
 
-from viewatlas.config import Config, load_config
-from viewatlas.contracts import CommandLimits
+from viewatlas.core.config import Config, load_config
+from viewatlas.core.contracts import CommandLimits
 from viewatlas.host import PluginHost
-from viewatlas.sim.contracts import ReplayContext, ReplaySource
-from viewatlas.sim.learn_run import build_components
-from viewatlas.sim.replay_run import NAMED_CONFIG, ReplayRun
+from viewatlas.runs.learn import build_components
+from viewatlas.runs.replay import NAMED_CONFIG, ReplayRun
+from viewatlas.world.protocols import ReplayContext, ReplaySource
 
 ROOT = Path(__file__).resolve().parent.parent
 FULL = ROOT.parent / "shared" / "data" / "intel" / "intel-raw.clf.gz"

@@ -31,14 +31,14 @@ import open3d as o3d
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.contracts import CommandLimits
+from viewatlas.core.contracts import CommandLimits
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
-from viewatlas.seeding import rng_for
-from viewatlas.sim.contracts import Sensor, SensorContext
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import World, load_world
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import Sensor, SensorContext
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import World, load_world
 
 SINGLE_SCANS = 2000
 BATCH_SIZE = 1000

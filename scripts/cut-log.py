@@ -2,7 +2,7 @@
 
 A dense raw log (``FLASER`` scans, ``ODOM`` lines) comes with a reference file of the format
 ``viewatlas replay --reference`` reads (``index timestamp x y theta [kind]`` per line, ``#``
-comments; ``viewatlas.sim.reference``). This script keeps ``--scans`` scans from scan
+comments; ``viewatlas.truth.reference``). This script keeps ``--scans`` scans from scan
 ``--first`` on:
 
 - **the log**: its header comments, one comment saying where the cut comes from, then every
@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.atomic import atomic_path
+from viewatlas.core.atomic import atomic_path
 from viewatlas_plugins.carmen import open_log
 
 SCAN_KINDS = ("FLASER", "ROBOTLASER1")
@@ -56,7 +56,7 @@ SCAN_KINDS = ("FLASER", "ROBOTLASER1")
 
 STAMP_TOLERANCE = 1e-3
 """A reference line's time stamp may differ from its scan's by this many seconds at most
-(``viewatlas.sim.reference.TIMESTAMP_TOLERANCE``)."""
+(``viewatlas.truth.reference.TIMESTAMP_TOLERANCE``)."""
 
 
 class CutError(Exception):

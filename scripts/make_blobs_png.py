@@ -74,7 +74,7 @@ def main() -> None:
     default = Path(__file__).resolve().parent.parent / "worlds" / "blobs.png"
     parser.add_argument("--out", type=Path, default=default)
     args = parser.parse_args()
-    from viewatlas.atomic import atomic_path
+    from viewatlas.core.atomic import atomic_path
 
     with atomic_path(args.out) as tmp:
         if not cv2.imwrite(str(tmp), draw()):

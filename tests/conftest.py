@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.world import Robot, Route, World, load_world
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import Robot, Route, World, load_world
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from viewatlas.contracts import Candidates, Code, Command, HeavyChange, Reachability, View
+from viewatlas.core.contracts import Candidates, Code, Command, HeavyChange, Reachability, View
 
 
 def view(place: int, position: float) -> View:

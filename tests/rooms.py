@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Code, Command, CommandLimits, CommandPair
+from viewatlas.core.contracts import Code, Command, CommandLimits, CommandPair
 
 Segments = NDArray[np.float64]
 """``(k, 4)`` wall segments ``x0, y0, x1, y1``."""

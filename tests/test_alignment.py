@@ -10,7 +10,7 @@ import pytest
 from numpy.typing import NDArray
 
 from rooms import ROOM, outline
-from viewatlas.contracts import Command
+from viewatlas.core.contracts import Command
 from viewatlas_plugins.alignment import Alignment, align, explained, start_grid
 
 MAX_TURN = math.radians(10.0)

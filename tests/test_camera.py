@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from viewatlas.cli import main
-from viewatlas.errors import ConfigError
-from viewatlas.sim.camera import RenderSettings, focal_length, render
-from viewatlas.sim.contracts import SensorContext
-from viewatlas.sim.drawing import obstacle_colours
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import Robot, World
+from viewatlas.core.errors import ConfigError
 from viewatlas.testing import check_plugin
+from viewatlas.world.camera import RenderSettings, focal_length, render
+from viewatlas.world.colours import obstacle_colours
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import SensorContext
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import Robot, World
 from viewatlas_plugins.camera_cv import CameraCV, CameraCVOptions
 
 SMALL: dict[str, Any] = {"width": 160, "height": 120}

@@ -19,7 +19,7 @@ import pytest
 
 from viewatlas.cli import main
 from viewatlas.host import PluginHost
-from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog
 
 DATA = Path(__file__).parent / "data"

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from places import AheadMemory, LetterChange, PlaceEncoder, view
-from viewatlas.contracts import Command
+from viewatlas.core.contracts import Command
 from viewatlas.learning.events import ClosureTested, ViewAdded
 from viewatlas.learning.learner import Learner
-from viewatlas.sim.closures import COLUMNS, ClosureLog
+from viewatlas.truth.closures import COLUMNS, ClosureLog
 
 # -- a learner on a corridor of places (as in test_learner.py) ---------------------------------
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from rooms import cast
-from viewatlas.contracts import Code, CommandLimits, ComponentContext, View
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import Code, CommandLimits, ComponentContext, View
+from viewatlas.core.errors import ConfigError
 from viewatlas.learning.atlas import Atlas
 from viewatlas_plugins.singular_points import SingularPoints, SingularPointsOptions
 

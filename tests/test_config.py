@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from viewatlas.config import build_options, load_config, parse_override
-from viewatlas.errors import ConfigError
+from viewatlas.core.config import build_options, load_config, parse_override
+from viewatlas.core.errors import ConfigError
 
 
 def test_default_config_has_the_paper_limits_and_one_seed() -> None:

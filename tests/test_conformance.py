@@ -20,11 +20,10 @@ import pytest
 import viewatlas.testing as kit
 from broken_plugins import correct, float32_ranges
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.errors import PluginError
-from viewatlas.hookspecs import hookimpl
+from viewatlas.core.errors import PluginError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas.host import PluginHost
-from viewatlas.registry import Registry
-from viewatlas.sim.world import World
 from viewatlas.testing import (
     ConformanceError,
     check_plugin,
@@ -35,6 +34,7 @@ from viewatlas.testing import (
     sensor_poses,
 )
 from viewatlas.testing.sensor_checks import world_scene
+from viewatlas.world.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_plugin"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 import tomllib
 from pathlib import Path
@@ -9,10 +10,10 @@ from pathlib import Path
 import pytest
 
 from viewatlas.cli import build_parser
-from viewatlas.config import default_text, load_config
+from viewatlas.core.config import default_text, load_config
+from viewatlas.core.registry import SLOTS
 from viewatlas.host import PluginHost
-from viewatlas.registry import SLOTS
-from viewatlas.runinfo import resolved_config
+from viewatlas.runs.runinfo import resolved_config
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -112,3 +113,55 @@ def test_config_reference_lists_every_option_of_the_default_plugins() -> None:
             assert documented == defaults, f"{slot} {impl.name!r}"
             checked += 1
     assert checked >= len(SLOTS)
+
+
+# A path a doc cites: under one of the repository's top folders, outside fenced blocks (where
+# paths are the user's own files, as in an error message about `worlds/x.toml`).
+CITED_PATH = re.compile(
+    r"(?<![\w./-])((?:docs|framework|plugins|tests|bench|scripts|worlds|\.ci)/[\w./*-]*[\w*/])"
+)
+# A module a doc names, such as `viewatlas.world.protocols.Sensor`.
+CITED_MODULE = re.compile(r"(?<![\w.])(viewatlas(?:_plugins)?(?:\.\w+)+)")
+ENTRY_POINT_GROUP = "viewatlas.plugins"  # a name in package metadata, not a module
+
+
+def _resolves(name: str) -> bool:
+    """Whether a dotted name is an importable module or an attribute of one."""
+    parts = name.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for attribute in parts[i:]:
+                obj = getattr(obj, attribute)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_cited_file_and_module_exists(doc: Path) -> None:
+    text = doc.read_text()
+    prose = re.sub(r"```.*?```", "", text, flags=re.S)
+    missing = [p for p in CITED_PATH.findall(prose) if not list(ROOT.glob(p.rstrip("/")))]
+    unknown = [m for m in CITED_MODULE.findall(text) if m != ENTRY_POINT_GROUP and not _resolves(m)]
+    assert not missing, f"{doc.name} cites files that are not in the repository: {missing}"
+    assert not unknown, f"{doc.name} names modules or objects that do not exist: {unknown}"
+
+
+def test_the_architecture_page_lists_every_layer_of_the_import_contract() -> None:
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    (layers,) = [c["layers"] for c in contracts["contracts"] if c["type"] == "layers"]
+    page = (ROOT / "docs" / "architecture.md").read_text()
+    for line in layers:
+        for module in line.split("|"):
+            name = module.strip().removeprefix("viewatlas.")
+            folder = (
+                f"`{name}.py`"
+                if (ROOT / "framework/viewatlas" / f"{name}.py").exists()
+                else f"`{name}/`"
+            )
+            assert folder in page, f"docs/architecture.md does not show the layer {folder}"

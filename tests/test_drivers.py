@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from viewatlas.config import load_config
-from viewatlas.contracts import Command, CommandLimits
-from viewatlas.errors import CommandError, ConfigError, WorldError
-from viewatlas.sim.drivers import (
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import Command, CommandLimits
+from viewatlas.core.errors import CommandError, ConfigError, WorldError
+from viewatlas.world.drivers import (
     DEFAULT_RANDOM_STEPS,
     Driver,
     LoopDriver,
@@ -21,10 +21,10 @@ from viewatlas.sim.drivers import (
     ScriptDriver,
     make_driver,
 )
-from viewatlas.sim.events import StepDone
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import Robot, Route, World
+from viewatlas.world.events import StepDone
+from viewatlas.world.pose import Pose
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import Robot, Route, World
 
 ROOT = Path(__file__).resolve().parent.parent
 LIMITS = CommandLimits.for_world(100.0, 4.0, 0.03)

@@ -17,8 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import viewatlas.testing.filter_checks as kit
-from viewatlas.contracts import Candidates, Code, CommandLimits, LoopFilterContext
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import Candidates, Code, CommandLimits, LoopFilterContext
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.testing import ConformanceError, check_plugin, registered_implementations
 from viewatlas.testing.checks import slot_checks
@@ -351,7 +351,7 @@ BROKEN: dict[str, dict[str, str]] = {
     "filter_silent_no_compass": {
         "check_filter_needs_compass": r"select\(\) accepted a current view without compass "
         r"reading \(compass=None\), but the filter declares 'needs-compass'; raise "
-        r"viewatlas\.errors\.ConfigError",
+        r"viewatlas\.core\.errors\.ConfigError",
     },
     "filter_undeclared_compass": {
         "check_filter_returns_subset": r"with the compass off raised ConfigError: .*needs the "
@@ -412,9 +412,10 @@ def test_every_filter_check_is_documented_and_registered() -> None:
 
 def test_the_filters_stay_on_the_learning_side_of_the_firewall() -> None:
     code = (
+        "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys\n"
         "import viewatlas_plugins.filters\n"
-        "print(sorted(m for m in sys.modules if m.startswith('viewatlas.sim')))\n"
+        "print(sorted(m for m in sys.modules if m.startswith(POSE_SIDE)))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True

@@ -14,9 +14,9 @@ from viewatlas.cli import main
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.geography import GeographyError, GTModel, gt_model
 from viewatlas.learning.model import load_model
-from viewatlas.sim.geodesic import FreeSpace
-from viewatlas.sim.supervisor import rv_poses
-from viewatlas.sim.world import load_world
+from viewatlas.truth.geodesic import FreeSpace
+from viewatlas.truth.supervisor import rv_poses
+from viewatlas.world.world import load_world
 
 LEARN = ["--laps", "3", "--set", "training.pairs=1500", "--set", "training.held_out=100"]
 

@@ -9,11 +9,11 @@ from typing import Any
 
 import pytest
 
-from viewatlas.contracts import Code
-from viewatlas.errors import PluginError
-from viewatlas.hookspecs import hookimpl
+from viewatlas.core.contracts import Code
+from viewatlas.core.errors import PluginError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas.host import PluginHost
-from viewatlas.registry import Registry
 
 
 class Upper:
@@ -124,7 +124,7 @@ def test_a_component_without_the_contract_is_rejected_before_the_run() -> None:
 
 def test_unknown_option_of_the_selected_plugin_is_a_config_error() -> None:
     host = PluginHost([("enc", EncoderPlugin())], entry_points=False)
-    from viewatlas.errors import ConfigError
+    from viewatlas.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match=r"unknown option 'dept' for view_encoder 'upper'"):
         host.build("view_encoder", "upper", {"dept": 1}, None)

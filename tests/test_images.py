@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from viewatlas.config import load_config
-from viewatlas.contracts import Command
-from viewatlas.errors import ConfigError
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import Command
+from viewatlas.core.errors import ConfigError
+from viewatlas.drawing import range_figure, save_figure, supervisor_figure
 from viewatlas.host import PluginHost
-from viewatlas.sim.drawing import range_figure, save_figure, supervisor_figure
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.session import Session
-from viewatlas.sim.world import World
+from viewatlas.runs.session import Session
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import World
 from viewatlas_plugins.images import Images, ImagesOptions
 
 
@@ -213,7 +213,7 @@ def test_observer_rejects_a_bad_dpi(box_world: World, host: PluginHost) -> None:
 def test_a_large_atlas_is_drawn_by_its_largest_neighbourhoods(tmp_path: Path) -> None:
     import networkx as nx
 
-    from viewatlas.sim.drawing import ATLAS_DRAWN, atlas_figure, save_figure
+    from viewatlas.drawing import ATLAS_DRAWN, atlas_figure, save_figure
 
     graph = nx.DiGraph()
     graph.add_edges_from((i, i + 1) for i in range(ATLAS_DRAWN + 200))

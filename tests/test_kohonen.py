@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import viewatlas.testing.memory_checks as kit
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     ZERO_COMMAND,
     Code,
     Command,
@@ -24,7 +24,7 @@ from viewatlas.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.errors import ConfigError, UserError
+from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.host import PluginHost
 from viewatlas.testing import ConformanceError, check_plugin, registered_implementations
 from viewatlas.testing.checks import slot_checks
@@ -305,9 +305,10 @@ def test_the_host_builds_kohonen_from_a_config_table() -> None:
 
 def test_the_memory_stays_on_the_learning_side_of_the_firewall() -> None:
     code = (
+        "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys\n"
         "import viewatlas_plugins.kohonen\n"
-        "print(sorted(m for m in sys.modules if m.startswith('viewatlas.sim')))\n"
+        "print(sorted(m for m in sys.modules if m.startswith(POSE_SIDE)))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from places import AheadMemory, DropFirst, LetterChange, PlaceEncoder, view
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     Command,
 )
 from viewatlas.learning.atlas import Atlas, AtlasInvariantError, Link

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from places import DropFirst
 from rooms import cast
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     Code,
     Command,
     CommandLimits,
@@ -40,7 +40,7 @@ from viewatlas.contracts import (
     Reachability,
     View,
 )
-from viewatlas.errors import ConfigError
+from viewatlas.core.errors import ConfigError
 from viewatlas.learning.events import ClosureTested, LoopClosed, NeighbourhoodsMerged
 from viewatlas.learning.learner import Learner, LearnerOptions, PendingClosure, StepOutcome
 from viewatlas_plugins.overlap import Overlap, OverlapOptions

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from viewatlas.contracts import Code, CommandLimits, ComponentContext, HeavyChange
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import Code, CommandLimits, ComponentContext, HeavyChange
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.testing import check_plugin
 from viewatlas.testing.heavy_change_checks import code_of, heavy_change_codes, perturbed_codes
@@ -329,8 +329,9 @@ def test_the_plugin_is_registered_with_its_options_and_capability() -> None:
 
 def test_the_plugin_never_imports_the_simulator() -> None:
     code = (
+        "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys, viewatlas_plugins.levenshtein\n"
-        "print(sorted(m for m in sys.modules if m.startswith('viewatlas.sim')))"
+        "print(sorted(m for m in sys.modules if m.startswith(POSE_SIDE)))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
@@ -340,10 +341,10 @@ def test_the_plugin_never_imports_the_simulator() -> None:
 
 
 def test_on_a_lap_of_the_paper_world_heavy_changes_are_few_and_at_real_changes() -> None:
-    from viewatlas.config import load_config
-    from viewatlas.sim.drivers import make_driver
-    from viewatlas.sim.session import Session
-    from viewatlas.sim.world import load_world
+    from viewatlas.core.config import load_config
+    from viewatlas.runs.session import Session
+    from viewatlas.world.drivers import make_driver
+    from viewatlas.world.world import load_world
 
     config = load_config(None, ["observers.use=[]", "driver.laps=1"])
     host = PluginHost()
@@ -431,8 +432,8 @@ def test_the_kit_rejects_each_broken_test_with_the_message(module: str) -> None:
 
 
 def test_a_test_without_the_symmetric_capability_skips_that_check() -> None:
-    from viewatlas.hookspecs import hookimpl
-    from viewatlas.registry import Registry
+    from viewatlas.core.hookspecs import hookimpl
+    from viewatlas.core.registry import Registry
 
     class Plugin:
         @hookimpl

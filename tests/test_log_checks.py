@@ -1,4 +1,4 @@
-"""Degenerate input in a replayed log: each warning of ``viewatlas.sim.log_checks`` on a small
+"""Degenerate input in a replayed log: each warning of ``viewatlas.world.log_checks`` on a small
 crafted CARMEN log, the FLASER bearing evidence of the ``carmen`` reader, and the warnings in
 ``report.json``."""
 
@@ -13,17 +13,17 @@ import numpy as np
 import pytest
 
 from viewatlas.cli import main
-from viewatlas.contracts import View
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import View
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
-from viewatlas.sim.contracts import ReplayContext, Scan
-from viewatlas.sim.log_checks import (
+from viewatlas.world.log_checks import (
     BEAM_MIN_PAIRS,
     BEAM_OVERTURN,
     LogWarning,
     inspect_scans,
 )
-from viewatlas.sim.pose import Pose
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog, SampleScan, sample_drive, write_drive
 
 INTEL = Path(__file__).parent / "data" / "intel-corrected.log.gz"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from rooms import ROOM, code, outline, pairs, view_code
-from viewatlas.contracts import CommandLimits, ComponentContext, HeavyChange
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import CommandLimits, ComponentContext, HeavyChange
+from viewatlas.core.errors import ConfigError
 from viewatlas_plugins.overlap import Overlap, OverlapOptions
 
 LIMITS = CommandLimits(math.radians(10.0), 0.5)

@@ -8,13 +8,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from viewatlas.errors import ConfigError
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
-from viewatlas.sim.compass import Compass
-from viewatlas.sim.contracts import Sensor, SensorContext
-from viewatlas.sim.pose import Pose, wrap_angle
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import World
+from viewatlas.world.compass import Compass
+from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.protocols import Sensor, SensorContext
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import World
 from viewatlas_plugins.range1d import Range1D, Range1DOptions, zbuffer_depth
 
 _SCENES: dict[int, WorldScene] = {}

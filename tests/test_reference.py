@@ -16,13 +16,13 @@ import pytest
 from psygnal import Signal
 
 from viewatlas.cli import main
-from viewatlas.errors import LogError
+from viewatlas.core.errors import LogError
 from viewatlas.host import PluginHost
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
-from viewatlas.sim.contracts import ReplayContext, Scan
-from viewatlas.sim.pose import between
-from viewatlas.sim.reference import read_reference
-from viewatlas.sim.replay_run import ReplayTruth
+from viewatlas.runs.replay import ReplayTruth
+from viewatlas.truth.reference import read_reference
+from viewatlas.world.pose import between
+from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import sample_drive
 from viewatlas_plugins.rosbag import RosBag
 
@@ -251,8 +251,8 @@ def test_a_reference_topic_is_the_logs_reference(
 
 
 def test_without_a_reference_replay_png_draws_dead_reckoned_odometry(bag: Path) -> None:
-    from viewatlas.config import load_config
-    from viewatlas.sim.replay_run import NAMED_CONFIG, ReplayRun
+    from viewatlas.core.config import load_config
+    from viewatlas.runs.replay import NAMED_CONFIG, ReplayRun
 
     config = load_config(None, ["replay.use=rosbag"], named=NAMED_CONFIG)
     run = ReplayRun(config, bag, Path("unused"), progress=False)

@@ -15,10 +15,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from viewatlas.contracts import View
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import ReplayContext, Scan
+from viewatlas.core.contracts import View
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas.testing import ConformanceError, check_plugin, run_cli, slot_checks
 from viewatlas.testing.replay_checks import (
     check_replay_contract,
@@ -29,6 +28,7 @@ from viewatlas.testing.replay_checks import (
     make_replay,
     write_sample,
 )
+from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog, CarmenOptions
 from viewatlas_plugins.rosbag import RosBag
 
@@ -117,7 +117,7 @@ BROKEN: dict[type[CarmenLog], dict[str, str]] = {
     MissingFileNotFound: {
         "check_replay_missing_file": r"replay '\w+': building a log that does not exist "
         r"raised FileNotFoundError: .*viewatlas-kit-no-such-log.*; raise "
-        r"viewatlas.errors.UserError \(LogError\) naming the path instead",
+        r"viewatlas.core.errors.UserError \(LogError\) naming the path instead",
     },
     IgnoresSkipBad: {
         "check_replay_malformed": r"with skip_bad, the malformed record of its sample raised "

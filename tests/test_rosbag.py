@@ -25,10 +25,10 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from viewatlas.errors import ConfigError, LogError
+from viewatlas.core.errors import ConfigError, LogError
 from viewatlas.host import PluginHost
-from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
-from viewatlas.sim.pose import between, compose, wrap_angle
+from viewatlas.world.pose import between, compose, wrap_angle
+from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
 from viewatlas_plugins.rosbag import LASER_SCAN, ODOMETRY, POSE_STAMPED, RosBag
 
 _HERE = Path(__file__).parent

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from rooms import code, pairs, view_code
-from viewatlas.contracts import ZERO_COMMAND, CommandLimits, CommandPair, MemoryContext
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import ZERO_COMMAND, CommandLimits, CommandPair, MemoryContext
+from viewatlas.core.errors import ConfigError
 from viewatlas_plugins.scan_match import STATE_FORMAT, ScanMatch, ScanMatchOptions
 
 LIMITS = CommandLimits(math.radians(10.0), 0.5)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from rooms import code, outline
-from viewatlas.contracts import Candidates, Code, CommandLimits, LoopFilterContext
-from viewatlas.errors import ConfigError
+from viewatlas.core.contracts import Candidates, Code, CommandLimits, LoopFilterContext
+from viewatlas.core.errors import ConfigError
 from viewatlas_plugins.signature import Signature, SignatureOptions
 
 FULL = 2.0 * math.pi

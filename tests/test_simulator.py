@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from viewatlas.contracts import Command, CommandLimits
-from viewatlas.errors import CommandError, WorldError
-from viewatlas.sim.events import StepDone
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.simulator import SAFETY_MARGIN, Simulator
-from viewatlas.sim.world import Robot, Route, World
+from viewatlas.core.contracts import Command, CommandLimits
+from viewatlas.core.errors import CommandError, WorldError
+from viewatlas.world.events import StepDone
+from viewatlas.world.pose import Pose
+from viewatlas.world.simulator import SAFETY_MARGIN, Simulator
+from viewatlas.world.world import Robot, Route, World
 
 RADIUS = 1.5
 

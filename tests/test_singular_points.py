@@ -18,7 +18,7 @@ from rapidfuzz.distance import Levenshtein
 
 import viewatlas.testing as kit
 import viewatlas_plugins.singular_points as sp
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     ALPHABET,
     BEARING,
     RANGE,
@@ -26,15 +26,15 @@ from viewatlas.contracts import (
     ComponentContext,
     View,
 )
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas.host import PluginHost
-from viewatlas.registry import Registry
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import Robot, World, load_world
 from viewatlas.testing import ConformanceError, check_plugin, parametrize_with_checks
 from viewatlas.testing.encoder_checks import encoder_views, make_encoder
+from viewatlas.world.pose import Pose
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import Robot, World, load_world
 from viewatlas_plugins.singular_points import (
     COLUMNS,
     FAR,
@@ -275,8 +275,8 @@ def test_one_percent_noise_keeps_the_code_of_the_square_corner() -> None:
 
 
 def test_two_noise_draws_at_the_same_pose_agree_along_the_paper_loop() -> None:
-    from viewatlas.contracts import CommandLimits as Limits
-    from viewatlas.sim.contracts import SensorContext
+    from viewatlas.core.contracts import CommandLimits as Limits
+    from viewatlas.world.protocols import SensorContext
     from viewatlas_plugins.range1d import Range1D, Range1DOptions
 
     world = load_world("paper")
@@ -336,8 +336,9 @@ def test_the_host_builds_it_by_name_and_it_declares_deterministic() -> None:
 
 def test_the_encoder_never_imports_the_simulator() -> None:
     code = (
+        "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys, viewatlas_plugins.singular_points; "
-        "print([m for m in sys.modules if m.startswith('viewatlas.sim')])"
+        "print([m for m in sys.modules if m.startswith(POSE_SIDE)])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -290,11 +290,12 @@ def test_png_of_no_lap_is_still_written(tmp_path: Path) -> None:
 
 def test_statistics_import_neither_pyplot_nor_the_simulator() -> None:
     code = (
+        "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys\n"
         "from viewatlas.learning.statistics import LapStatistics\n"
         "LapStatistics().figure()\n"
         "print(sorted(m for m in sys.modules if m == 'matplotlib.pyplot' "
-        "or m.startswith('viewatlas.sim')))\n"
+        "or m.startswith(POSE_SIDE)))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True

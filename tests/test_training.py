@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from viewatlas.config import load_config
-from viewatlas.contracts import (
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import (
     Code,
     Command,
     CommandLimits,
@@ -20,18 +20,18 @@ from viewatlas.contracts import (
     Reachability,
     ViewEncoder,
 )
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
-from viewatlas.seeding import rng_for
-from viewatlas.sim.pose import Pose, wrap_angle
-from viewatlas.sim.session import Session
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.training import (
+from viewatlas.runs.session import Session
+from viewatlas.runs.training import (
     collect_offset_pairs,
     collect_pairs,
     draw_motions,
     memory_error,
 )
-from viewatlas.sim.world import World
+from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import World
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions
 
 
@@ -207,6 +207,6 @@ def test_kohonen_trained_in_the_paper_world_estimates_and_tests_reachability(
 
 
 def session_context(session: Session) -> Any:
-    from viewatlas.contracts import MemoryContext
+    from viewatlas.core.contracts import MemoryContext
 
     return MemoryContext(session.limits, rng_for(session.config.seed, "inverse_memory"))

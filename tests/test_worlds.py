@@ -14,14 +14,14 @@ import cv2
 import numpy as np
 import pytest
 
-import viewatlas.sim.world as world_module
-import viewatlas.sim.worldgen as worldgen_module
-from viewatlas.contracts import CommandLimits
-from viewatlas.errors import WorldError
-from viewatlas.sim.drivers import LoopDriver
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import (
+import viewatlas.world.world as world_module
+import viewatlas.world.worldgen as worldgen_module
+from viewatlas.core.contracts import CommandLimits
+from viewatlas.core.errors import WorldError
+from viewatlas.world.drivers import LoopDriver
+from viewatlas.world.pose import Pose
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import (
     Robot,
     Route,
     World,
@@ -32,7 +32,7 @@ from viewatlas.sim.world import (
     route_clearance,
     validate_world,
 )
-from viewatlas.sim.worldgen import random_world, world_to_toml, write_world
+from viewatlas.world.worldgen import random_world, world_to_toml, write_world
 
 ROOT = Path(__file__).resolve().parent.parent
 BAD = Path(__file__).resolve().parent / "bad_worlds"

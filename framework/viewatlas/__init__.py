@@ -4,15 +4,21 @@ A robot with a 1D range sensor moves through a static 2D world. From the flow of
 viewatlas builds, without coordinates, an atlas of neighbourhoods of reference views
 (Generation of Non-Coordinate Navigation Knowledge from a Flow of Input Views).
 
-The public face is small:
+The folders are the layers, each importing only those below it (an import-linter
+``layers`` contract in ``make test`` keeps it so; ``docs/architecture.md`` tells the story):
 
-- :mod:`viewatlas.contracts`: the payloads (:class:`~viewatlas.contracts.View`,
-  :class:`~viewatlas.contracts.Command`) and the typed contract of every component slot;
-- :mod:`viewatlas.hookspecs` and :class:`viewatlas.host.PluginHost`: the plugin system;
-- :mod:`viewatlas.config`: the TOML configuration;
-- :mod:`viewatlas.sim`: the simulator side, the only part that knows poses;
-- :mod:`viewatlas.learning`: the learning side, which never imports the simulator;
-- :mod:`viewatlas.testing`: the conformance kit for plugin authors.
+- :mod:`viewatlas.cli`: the command line;
+- :mod:`viewatlas.runs` (the learn, replay and navigate jobs) and :mod:`viewatlas.testing` (the
+  conformance kit for plugin authors);
+- :mod:`viewatlas.host`: the pluggy host that builds every slot from the configuration;
+- :mod:`viewatlas.truth`: what only the evaluation may know: ground truth, the supervisor's
+  oracle, reference trajectories, the geodesic distance;
+- :mod:`viewatlas.drawing`: the offscreen images that show poses;
+- :mod:`viewatlas.world` (the world, the true pose, the simulator, the drivers, the sensors'
+  ray casting, the protocols of pose-side plugins) beside :mod:`viewatlas.learning` (VIEWS,
+  the atlas, the learner, the GT-model), which never sees a pose;
+- :mod:`viewatlas.core`: the payloads and slot contracts, hook specs, registry, configuration,
+  errors and atomic writing, which carry no pose.
 """
 
 from importlib.metadata import PackageNotFoundError, version

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from viewatlas import __version__
-from viewatlas.errors import UserError, ViewatlasError
+from viewatlas.core.errors import UserError, ViewatlasError
 
 if TYPE_CHECKING:
     from viewatlas.learning.geography import GTModel
@@ -236,9 +236,9 @@ def _cmd_check_plugin(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
+    from viewatlas.core.config import load_config
+    from viewatlas.core.registry import MULTI_SLOTS, SLOTS
     from viewatlas.host import PluginHost
-    from viewatlas.registry import MULTI_SLOTS, SLOTS
 
     config = load_config(args.config, args.overrides)
     host = PluginHost()
@@ -262,7 +262,7 @@ def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:
                 out.write(f"      options: {shown}\n")
         for name in selected:
             if name not in registry and ":" not in name:
-                from viewatlas.registry import unknown_name_message
+                from viewatlas.core.registry import unknown_name_message
 
                 out.write(f"  ! {unknown_name_message(slot, name, registry.names())}\n")
     out.write("* = selected by the configuration\n")
@@ -286,12 +286,12 @@ def parse_pose(text: str) -> tuple[float, float, float]:
 
 
 def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
+    from viewatlas.core.config import load_config
     from viewatlas.host import PluginHost
-    from viewatlas.runinfo import write_run_info
-    from viewatlas.sim.pose import Pose
-    from viewatlas.sim.session import Session
-    from viewatlas.sim.world import load_world
+    from viewatlas.runs.runinfo import write_run_info
+    from viewatlas.runs.session import Session
+    from viewatlas.world.pose import Pose
+    from viewatlas.world.world import load_world
 
     config = load_config(args.config, args.overrides)
     if args.world:
@@ -339,8 +339,8 @@ def _driver_values(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
-    from viewatlas.sim.learn_run import LearnRun
+    from viewatlas.core.config import load_config
+    from viewatlas.runs.learn import LearnRun
 
     values = _driver_values(args)
     if args.seed is not None:
@@ -371,12 +371,12 @@ def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
+    from viewatlas.core.config import load_config
     from viewatlas.host import PluginHost
-    from viewatlas.runinfo import write_run_info
-    from viewatlas.sim.drivers import make_driver
-    from viewatlas.sim.session import Session
-    from viewatlas.sim.world import load_world
+    from viewatlas.runs.runinfo import write_run_info
+    from viewatlas.runs.session import Session
+    from viewatlas.world.drivers import make_driver
+    from viewatlas.world.world import load_world
 
     values = _driver_values(args)
     config = load_config(args.config, args.overrides)
@@ -405,10 +405,10 @@ def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_world(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.sim.world import describe_world, load_world
+    from viewatlas.world.world import describe_world, load_world
 
     if args.world_command == "random":
-        from viewatlas.sim.worldgen import random_world, write_world
+        from viewatlas.world.worldgen import random_world, write_world
 
         if args.obstacles < 0 or not args.size > 0:
             raise UserError("--obstacles must be >= 0 and --size > 0.")
@@ -501,7 +501,7 @@ def _named_regions(args: argparse.Namespace, model: Model, gt: GTModel) -> dict[
                 f"--neighbourhoods {args.neighbourhoods!r} must be ids such as 3,4,7."
             ) from None
         return {args.name: ids}
-    from viewatlas.sim.supervisor import model_world, neighbourhoods_at, rv_poses
+    from viewatlas.truth.supervisor import model_world, neighbourhoods_at, rv_poses
 
     world = model_world(model)
     parts = args.at.split(",")
@@ -575,8 +575,8 @@ def _cmd_route(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_navigate(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
-    from viewatlas.sim.navigation import NavigationRun
+    from viewatlas.core.config import load_config
+    from viewatlas.runs.navigate import NavigationRun
 
     table = load_config(args.config, args.overrides).data["navigation"]
     run = NavigationRun(
@@ -602,8 +602,8 @@ def _cmd_navigate(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
-    from viewatlas.config import load_config
-    from viewatlas.sim.replay_run import NAMED_CONFIG, ReplayRun
+    from viewatlas.core.config import load_config
+    from viewatlas.runs.replay import NAMED_CONFIG, ReplayRun
 
     log: Path = args.log
     if not log.exists():

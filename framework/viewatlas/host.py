@@ -21,20 +21,20 @@ from typing import Any
 import pluggy
 from rapidfuzz import process
 
-from viewatlas import contracts, hookspecs
-from viewatlas.config import build_options
-from viewatlas.errors import PluginError, UserError
-from viewatlas.registry import SLOTS, Implementation, Provenance, Registry
-from viewatlas.sim import contracts as sim_contracts
+from viewatlas.core import contracts, hookspecs
+from viewatlas.core.config import build_options
+from viewatlas.core.errors import PluginError, UserError
+from viewatlas.core.registry import SLOTS, Implementation, Provenance, Registry
+from viewatlas.world import protocols
 
 PROTOCOLS: dict[str, type] = {
-    "sensor": sim_contracts.Sensor,
+    "sensor": protocols.Sensor,
     "view_encoder": contracts.ViewEncoder,
     "heavy_change": contracts.HeavyChangeTest,
     "inverse_memory": contracts.InverseMemory,
     "loop_filters": contracts.LoopFilter,
-    "observers": sim_contracts.Observer,
-    "replay": sim_contracts.ReplaySource,
+    "observers": protocols.Observer,
+    "replay": protocols.ReplaySource,
 }
 """The Protocol every component of a slot must satisfy."""
 

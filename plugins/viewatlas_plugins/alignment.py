@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Code, Command
+from viewatlas.core.contracts import Code, Command
 
 COARSE_ITERATIONS = 4
 """ICP iterations every start of the grid gets before the best one is refined."""

@@ -3,7 +3,7 @@
 The paper notes that the colour view of Fig. 1b carries almost the same information as the 1D
 range image of Fig. 1c, and that the ranges can be extracted from it. This sensor does that:
 
-1. it renders the camera image at the pose (:func:`viewatlas.sim.camera.render`: a pinhole
+1. it renders the camera image at the pose (:func:`viewatlas.world.camera.render`: a pinhole
    camera at ``camera_height``, looking along the heading, ``hfov_deg`` wide);
 2. it masks the wall: every pixel that is neither floor nor sky (each channel within a
    threshold of the known floor or sky colour, ``cv2.inRange``), cleaned with
@@ -26,10 +26,10 @@ are reversed). With fewer ``beams`` than columns, the columns are binned: a beam
 median of its columns' ranges and its bearing the median of their bearings.
 
 Example:
-    >>> from viewatlas.sim.pose import Pose, pose_rows
-    >>> from viewatlas.sim.world import Robot, World
-    >>> from viewatlas.sim.scene import WorldScene
-    >>> from viewatlas.sim.contracts import SensorContext
+    >>> from viewatlas.world.pose import Pose, pose_rows
+    >>> from viewatlas.world.world import Robot, World
+    >>> from viewatlas.world.scene import WorldScene
+    >>> from viewatlas.world.protocols import SensorContext
     >>> world = World("box", 10.0, Robot(Pose(5.0, 5.0, 0.0), 0.5), ())
     >>> context = SensorContext(world, WorldScene(world), np.random.default_rng(0), None, 0)
     >>> sensor = CameraCV(CameraCVOptions(width=160, height=120, beams=5), context)
@@ -49,11 +49,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import View, ViewBatch
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.camera import (
+from viewatlas.core.contracts import View, ViewBatch
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.camera import (
     FLOOR_COLOUR,
     SKY_COLOUR,
     WALL_COLOUR,
@@ -61,8 +61,8 @@ from viewatlas.sim.camera import (
     focal_lengths,
     render,
 )
-from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose, pose_rows
+from viewatlas.world.pose import Pose, pose_rows
+from viewatlas.world.protocols import SensorContext, SensorInfo
 
 _WHERE = "sensor 'camera-cv'"
 _KERNEL = np.ones((3, 1), dtype=np.uint8)

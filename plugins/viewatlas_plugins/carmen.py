@@ -7,7 +7,7 @@ It reads ``FLASER`` and ``ROBOTLASER1`` scans and ``ODOM`` lines, with the conve
   counter-clockwise from -90 degrees, either ``180 / n`` degrees apart (``half-open``: the
   last beam at ``90 - 180 / n``) or ``180 / (n - 1)`` apart (``both-ends``: the last at 90).
   The option ``flaser_convention`` names one; ``"auto"`` (the default) picks the one under
-  which consecutive scans agree best (:func:`viewatlas.sim.log_checks.weigh_bearings`) and
+  which consecutive scans agree best (:func:`viewatlas.world.log_checks.weigh_bearings`) and
   records the evidence in :attr:`CarmenLog.beam_evidence`. ``ROBOTLASER1`` gives its start
   angle and angular resolution.
 - **No return.** Readings that are NaN, negative, or at or beyond ``max_range`` (the SICK
@@ -45,13 +45,12 @@ from typing import ClassVar, Literal, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import View
-from viewatlas.errors import ConfigError, LogError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import ReplayContext, Scan
-from viewatlas.sim.log_checks import (
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import View
+from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.log_checks import (
     BEAM_PAIRS,
     BeamEvidence,
     layout_spacing,
@@ -59,7 +58,8 @@ from viewatlas.sim.log_checks import (
     round_candidate,
     weigh_bearings,
 )
-from viewatlas.sim.pose import Pose, between
+from viewatlas.world.pose import Pose, between
+from viewatlas.world.protocols import ReplayContext, Scan
 
 FlaserConvention = Literal["auto", "half-open", "both-ends"]
 """How ``FLASER`` bearings are laid out: chosen from the log's scans, or one of the two."""
@@ -69,7 +69,7 @@ FLASER_CONVENTIONS: tuple[str, ...] = ("half-open", "both-ends")
 
 EVIDENCE_MAX_SCANS = 2000
 """With ``flaser_convention = "auto"``, the reader looks at most this many scans ahead for the
-:data:`~viewatlas.sim.log_checks.BEAM_PAIRS` pairs of scans its evidence needs."""
+:data:`~viewatlas.world.log_checks.BEAM_PAIRS` pairs of scans its evidence needs."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,7 +19,7 @@ Every filter runs on the per-step path against up to the whole of VIEWS, so ``un
 
 Example:
     >>> import math
-    >>> from viewatlas.contracts import Candidates, Code, CommandLimits, LoopFilterContext
+    >>> from viewatlas.core.contracts import Candidates, Code, CommandLimits, LoopFilterContext
     >>> def code(symbols, compass):
     ...     bearings = np.linspace(-1.0, 1.0, len(symbols))
     ...     rows = np.column_stack([bearings, np.full(len(symbols), 5.0)]).astype(np.float32)
@@ -44,10 +44,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import BEARING, Candidates, Code, LoopFilterContext
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import BEARING, Candidates, Code, LoopFilterContext
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 _TAU = 2.0 * math.pi
 

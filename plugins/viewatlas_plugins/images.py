@@ -22,25 +22,22 @@ from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from viewatlas.atomic import atomic_path
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.drawing import (
-    WALL_COLOUR,
-    atlas_figure,
-    range_figure,
-    save_figure,
-    supervisor_figure,
-)
-from viewatlas.sim.events import StepDone, ViewSensed
-from viewatlas.sim.pose import Pose
+from viewatlas.core.atomic import atomic_path
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.events import StepDone, ViewSensed
+from viewatlas.world.pose import Pose
 
 if TYPE_CHECKING:
-    from viewatlas.sim.session import Session
+    from matplotlib.figure import Figure
+
+    from viewatlas.runs.session import Session
+
+# The drawings load matplotlib: each image imports them when it is drawn, so that building the
+# plugin host (for `viewatlas atlas`, `route`, `check-plugin`) never loads matplotlib.
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +107,8 @@ class Images:
 
         The beams are those of the latest view when it was sensed at the current pose.
         """
+        from viewatlas.drawing import supervisor_figure
+
         session = self._connected()
         pose: Pose = session.simulator.pose
         latest = self.latest
@@ -139,6 +138,8 @@ class Images:
 
     def atlas(self) -> Figure | None:
         """The neighbourhood graph (``atlas.png``), or ``None`` when nothing was learnt."""
+        from viewatlas.drawing import atlas_figure
+
         learner = self._connected().learner
         if learner is None or not learner.started:
             return None
@@ -162,6 +163,8 @@ class Images:
         With a camera sensor, the true ranges at the view's bearings (one ray cast from the
         view's pose) are drawn under the recovered ones.
         """
+        from viewatlas.drawing import WALL_COLOUR, range_figure
+
         latest = self.latest
         if latest is None:
             return None
@@ -201,6 +204,8 @@ class Images:
         Returns:
             The paths written.
         """
+        from viewatlas.drawing import save_figure
+
         out = Path(out_dir)
         written = [save_figure(self.supervisor(), out / "supervisor.png")]
         range_image = self.range_image()

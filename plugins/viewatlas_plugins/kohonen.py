@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     BEARING,
     RANGE,
     ZERO_COMMAND,
@@ -65,9 +65,9 @@ from viewatlas.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.errors import ConfigError, UserError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.errors import ConfigError, UserError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 _WHERE = "inverse_memory 'kohonen'"
 

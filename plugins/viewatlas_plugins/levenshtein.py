@@ -33,7 +33,7 @@ stored codes at once from per-code bit masks, proves most pairs heavy without an
 
 Example:
     >>> import numpy as np
-    >>> from viewatlas.contracts import Code, CommandLimits, ComponentContext
+    >>> from viewatlas.core.contracts import Code, CommandLimits, ComponentContext
     >>> context = ComponentContext(CommandLimits(0.07, 3.0), np.random.default_rng(0))
     >>> thc = Levenshtein(LevenshteinOptions(), context)
     >>> def code(symbols, rows):
@@ -59,8 +59,8 @@ import numpy as np
 from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein as _Levenshtein
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import (
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
     BEARING,
@@ -71,9 +71,9 @@ from viewatlas.contracts import (
     ComponentContext,
     HeavyChange,
 )
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 _WHERE = "heavy_change 'levenshtein'"
 _TWO_PI = 2.0 * math.pi

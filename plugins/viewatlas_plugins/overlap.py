@@ -28,7 +28,7 @@ configuration error, said in one sentence.
 Example:
     >>> import math
     >>> import numpy as np
-    >>> from viewatlas.contracts import Code, CommandLimits, ComponentContext
+    >>> from viewatlas.core.contracts import Code, CommandLimits, ComponentContext
     >>> wall = np.column_stack([np.full(40, 4.0), np.linspace(-3.0, 3.0, 40)])
     >>> def code(points):
     ...     return Code("", np.empty((0, 2), np.float32), math.pi, 40.0, None,
@@ -51,11 +51,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import Code, ComponentContext, HeavyChange
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import Code, ComponentContext, HeavyChange
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.alignment import align, outline, start_grid
 
 _WHERE = "heavy_change 'overlap'"

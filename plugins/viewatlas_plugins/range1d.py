@@ -3,7 +3,7 @@
 The robot's sensor "scans all directions in a 1D field of view and measures the distance to
 the first obstacle along each direction" (the paper, Fig. 1c). Here ``beams`` rays are spread
 over ``fov_deg`` degrees centred on the heading and cast in the plane ``z = scene.z`` of the
-world extruded into 3D (:class:`viewatlas.sim.scene.WorldScene`), with open3d's
+world extruded into 3D (:class:`viewatlas.world.scene.WorldScene`), with open3d's
 ``RaycastingScene``. A batch of poses is one ``cast_rays`` call.
 
 The measurement model, explicit and seeded:
@@ -20,10 +20,10 @@ The measurement model, explicit and seeded:
   OpenGL"), see :func:`zbuffer_depth`.
 
 Example:
-    >>> from viewatlas.sim.pose import Pose, pose_rows
-    >>> from viewatlas.sim.world import Robot, World
-    >>> from viewatlas.sim.scene import WorldScene
-    >>> from viewatlas.sim.contracts import SensorContext
+    >>> from viewatlas.world.pose import Pose, pose_rows
+    >>> from viewatlas.world.world import Robot, World
+    >>> from viewatlas.world.scene import WorldScene
+    >>> from viewatlas.world.protocols import SensorContext
     >>> import numpy as np
     >>> world = World("box", 10.0, Robot(Pose(5.0, 5.0, 0.0), 0.5), ())
     >>> context = SensorContext(world, WorldScene(world), np.random.default_rng(0), None, 0)
@@ -37,18 +37,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
-from viewatlas.contracts import View, ViewBatch
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose, pose_rows
+from viewatlas.core.contracts import View, ViewBatch
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.pose import Pose, pose_rows
+from viewatlas.world.protocols import SensorContext, SensorInfo
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 Depth = Literal["linear", "zbuffer"]
 """How ranges are reported: as distances, or through the OpenGL depth-buffer transform."""
@@ -228,6 +230,8 @@ class Range1D:
         """A float32 ``(rows, 6)`` ray buffer in the sensor's plane, and its open3d tensor."""
         rays = np.zeros((rows, 6), dtype=np.float32)
         rays[:, 2] = self._z
+        import open3d as o3d
+
         return rays, o3d.core.Tensor.from_numpy(rays)
 
     def _measure(self, t_hit: NDArray[np.float32]) -> NDArray[np.float64]:

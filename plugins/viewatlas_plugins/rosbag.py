@@ -46,13 +46,13 @@ from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import View
-from viewatlas.errors import ConfigError, LogError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import ReplayContext, Scan
-from viewatlas.sim.pose import Pose, between
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import View
+from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.pose import Pose, between
+from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import no_returns, sample_drive
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"

@@ -31,7 +31,7 @@ The alignment itself is :mod:`viewatlas_plugins.alignment` (ICP compiled with nu
 Example:
     >>> import math
     >>> import numpy as np
-    >>> from viewatlas.contracts import Code, CommandLimits, MemoryContext
+    >>> from viewatlas.core.contracts import Code, CommandLimits, MemoryContext
     >>> wall = np.column_stack([np.full(40, 4.0), np.linspace(-3.0, 3.0, 40)])
     >>> side = np.column_stack([np.linspace(0.5, 4.0, 30), np.full(30, 3.0)])
     >>> room = np.vstack([wall, side]).astype(np.float32)
@@ -55,8 +55,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import (
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import (
     ZERO_COMMAND,
     Code,
     Command,
@@ -64,9 +64,9 @@ from viewatlas.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.alignment import Alignment, align, outline, start_grid
 
 STATE_FORMAT = "viewatlas-scan-match-1"

@@ -22,7 +22,7 @@ which VIEWS guarantees: build one filter per VIEWS.
 Example:
     >>> import math
     >>> import numpy as np
-    >>> from viewatlas.contracts import Candidates, Code, CommandLimits, LoopFilterContext
+    >>> from viewatlas.core.contracts import Candidates, Code, CommandLimits, LoopFilterContext
     >>> def room(width, turn):
     ...     t = np.linspace(-1.5, 1.5, 60) + turn
     ...     r = np.minimum(width / np.abs(np.cos(t)), 6.0 / np.abs(np.sin(t)))
@@ -45,10 +45,10 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Candidates, Code, LoopFilterContext
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import Candidates, Code, LoopFilterContext
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 _WHERE = "loop_filters 'signature'"
 _DENSE_IDS = 1 << 24

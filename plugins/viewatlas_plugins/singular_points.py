@@ -4,15 +4,16 @@ The paper (section 2.3) codes a view as "a string of singular points, that is ..
 of the first or second derivative of the range image", from the alphabet {STEP UP, STEP DOWN,
 ANGLE TOWARD ROBOT, ANGLE OUTWARD ROBOT}, each with an extended descriptor. Here:
 
-* a **step** (:data:`~viewatlas.contracts.STEP_UP` ``"U"``, :data:`~viewatlas.contracts.STEP_DOWN`
-  ``"D"``) is a jump between neighbouring beams larger than a range-adaptive threshold
+* a **step** (:data:`~viewatlas.core.contracts.STEP_UP` ``"U"``,
+  :data:`~viewatlas.core.contracts.STEP_DOWN` ``"D"``) is a jump between neighbouring beams
+  larger than a range-adaptive threshold
   ``max(step_abs, step_rel * near) + step_spacing * near * (bearing gap)``. ``"U"`` when the range
   increases in scan order (increasing bearing), ``"D"`` when it decreases. A jump whose far point
   continues the near surface's line (a wall seen at a grazing angle) is not a step. A transition
   between a return and a no-return beam is a step whose far range is the max range;
-* an **angle** (:data:`~viewatlas.contracts.ANGLE_TOWARD` ``"T"``,
-  :data:`~viewatlas.contracts.ANGLE_OUTWARD` ``"O"``) is a polygon vertex found in Cartesian space
-  (``x = r cos b``, ``y = r sin b``) inside each step-free run of returns, by recursive line
+* an **angle** (:data:`~viewatlas.core.contracts.ANGLE_TOWARD` ``"T"``,
+  :data:`~viewatlas.core.contracts.ANGLE_OUTWARD` ``"O"``) is a polygon vertex found in Cartesian
+  space (``x = r cos b``, ``y = r sin b``) inside each step-free run of returns, by recursive line
   splitting with a tolerance ``split_tol_abs + split_tol_rel * r`` that grows with range, then
   merging of near-collinear faces. ``"T"`` when the vertex is convex as seen from the robot
   (locally nearest), ``"O"`` when concave (locally farthest).
@@ -26,7 +27,7 @@ view is not wrapped: the pair (last beam, first beam) is never a step.
 Example:
     >>> import math
     >>> import numpy as np
-    >>> from viewatlas.contracts import CommandLimits, ComponentContext, View
+    >>> from viewatlas.core.contracts import CommandLimits, ComponentContext, View
     >>> bearings = np.radians(np.arange(-60.0, 61.0))  # 121 beams, one a degree
     >>> wall = np.where(np.abs(bearings) < math.radians(10), 5.0, 20.0)  # x = 5 before x = 20
     >>> ranges = wall / np.cos(bearings)
@@ -47,8 +48,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import require_non_negative
-from viewatlas.contracts import (
+from viewatlas.core.config import require_non_negative
+from viewatlas.core.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
     BEARING,
@@ -59,9 +60,9 @@ from viewatlas.contracts import (
     ComponentContext,
     View,
 )
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 NEAR = 2
 """Descriptor column: the near range of a step (the range itself for an angle)."""

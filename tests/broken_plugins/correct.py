@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import View, ViewBatch
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose
+from viewatlas.core.contracts import View, ViewBatch
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import SensorContext, SensorInfo
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import STEP_DOWN, STEP_UP, Code, ComponentContext, View
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import STEP_DOWN, STEP_UP, Code, ComponentContext, View
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 @dataclass(frozen=True)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from broken_plugins.encoder_correct import StepEncoder, StepOptions
-from viewatlas.contracts import Code, View
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import Code, View
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 class Broken(StepEncoder):

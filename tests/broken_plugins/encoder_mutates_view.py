@@ -6,9 +6,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from broken_plugins.encoder_correct import StepEncoder, StepOptions
-from viewatlas.contracts import View
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import View
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 class Broken(StepEncoder):

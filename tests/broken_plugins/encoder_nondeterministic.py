@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from broken_plugins.encoder_correct import StepEncoder, StepOptions
-from viewatlas.contracts import BEARING, Code, View
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import BEARING, Code, View
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 class Broken(StepEncoder):

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from broken_plugins.correct import RingOptions
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import SensorContext
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.protocols import SensorContext
 
 
 def build(options: RingOptions, context: SensorContext) -> None:

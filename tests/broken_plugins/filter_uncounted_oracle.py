@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.filters import Supervisor, SupervisorOptions
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from viewatlas.contracts import Code, HeavyChange
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import Code, HeavyChange
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from viewatlas.contracts import Code, ComponentContext, HeavyChange
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import Code, ComponentContext, HeavyChange
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
 

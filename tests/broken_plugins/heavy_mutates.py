@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from viewatlas.contracts import RANGE, Code, HeavyChange
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import RANGE, Code, HeavyChange
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
 

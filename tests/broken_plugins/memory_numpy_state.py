@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions
 
 

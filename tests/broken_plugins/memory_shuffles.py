@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from viewatlas.contracts import CommandPair
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import CommandPair
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions
 
 

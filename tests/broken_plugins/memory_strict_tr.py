@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from viewatlas.contracts import Code, Reachability
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import Code, Reachability
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions
 
 

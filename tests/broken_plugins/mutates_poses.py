@@ -8,9 +8,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.contracts import ViewBatch
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.contracts import ViewBatch
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 class Broken(RingSensor):

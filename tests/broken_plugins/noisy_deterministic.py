@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 @hookimpl

@@ -6,8 +6,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
 
 
 class Broken(RingSensor):

@@ -6,10 +6,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.contracts import ViewBatch
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import SensorContext
+from viewatlas.core.contracts import ViewBatch
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.protocols import SensorContext
 
 
 class Broken(RingSensor):

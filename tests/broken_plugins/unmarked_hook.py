@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from broken_plugins.correct import RingOptions, RingSensor
-from viewatlas.registry import Registry
+from viewatlas.core.registry import Registry
 
 
 def viewatlas_register_sensor(registry: Registry) -> None:

@@ -16,12 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import View, ViewBatch
-from viewatlas.errors import ConfigError
-from viewatlas.hookspecs import hookimpl
-from viewatlas.registry import Registry
-from viewatlas.sim.contracts import SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose
+from viewatlas.core.contracts import View, ViewBatch
+from viewatlas.core.errors import ConfigError
+from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.registry import Registry
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import SensorContext, SensorInfo
 
 SONARS = 24
 """The number of sonars in the ring, evenly spread over 360 degrees."""

@@ -20,7 +20,7 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Candidates, Code, CodeSelection, Command
+from viewatlas.core.contracts import Candidates, Code, CodeSelection, Command
 
 FORMAT_VERSION = 1
 """The version of the ``to_dict`` layout; model files record it."""
@@ -119,7 +119,7 @@ class Views:
         owner[owner == removed] = kept
 
     def candidates(self, mask: NDArray[np.bool_]) -> Candidates:
-        """The RVs selected by ``mask`` as :class:`~viewatlas.contracts.Candidates`."""
+        """The RVs selected by ``mask`` as :class:`~viewatlas.core.contracts.Candidates`."""
         ids = np.flatnonzero(mask)
         n = len(self.codes)
         return Candidates(

@@ -28,7 +28,7 @@ from typing import Any
 
 import networkx as nx
 
-from viewatlas.errors import UserError
+from viewatlas.core.errors import UserError
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.espp import BorderTables, Route, espp_baseline
 from viewatlas.learning.model import Model, ModelError

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from psygnal import Signal
 
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     Candidates,
     Code,
     Command,
@@ -123,7 +123,7 @@ class LearnerOptions:
     check_invariants: bool = False
 
     def __post_init__(self) -> None:
-        from viewatlas.errors import ConfigError
+        from viewatlas.core.errors import ConfigError
 
         if self.hc_reference not in HC_REFERENCES:
             raise ConfigError(
@@ -267,7 +267,7 @@ class Learner:
         self.options = options or LearnerOptions()
         self.limits = limits
         if self.options.closure_confirm and limits is None:
-            from viewatlas.errors import ConfigError
+            from viewatlas.core.errors import ConfigError
 
             raise ConfigError("learner.closure_confirm needs the command limits of the run.")
         self.atlas = Atlas()

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from viewatlas import __version__
-from viewatlas.atomic import write_text
-from viewatlas.errors import UserError
+from viewatlas.core.atomic import write_text
+from viewatlas.core.errors import UserError
 
 MODEL_FORMAT = "viewatlas-model"
 MODEL_VERSION = 1

@@ -26,7 +26,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from viewatlas.contracts import Command, CommandLimits, LoopFilter, View
+from viewatlas.core.contracts import Command, CommandLimits, LoopFilter, View
 from viewatlas.learning.geography import GTModel
 from viewatlas.learning.learner import Learner
 

@@ -44,7 +44,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from viewatlas.atomic import atomic_path, write_with
+from viewatlas.core.atomic import atomic_path, write_with
 from viewatlas.learning.events import (
     LearnerStepDone,
     LoopClosed,

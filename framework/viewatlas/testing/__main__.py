@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from viewatlas.errors import UserError
+from viewatlas.core.errors import UserError
 from viewatlas.testing.report import run_cli
 
 

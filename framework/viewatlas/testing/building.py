@@ -1,7 +1,7 @@
 """How the kit turns a registered implementation, or a bare factory, into a component.
 
 Every slot's checks build the components they check the same way: from an
-:class:`~viewatlas.registry.Implementation` (its factory, options dataclass and declared
+:class:`~viewatlas.core.registry.Implementation` (its factory, options dataclass and declared
 capabilities) or from a bare factory (its ``Options`` and ``capabilities`` attributes, as the
 ``"package.module:attr"`` selection reads them), with options given as a dataclass or as a
 config-like table.
@@ -13,9 +13,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from viewatlas.config import build_options
-from viewatlas.errors import UserError
-from viewatlas.registry import Implementation
+from viewatlas.core.config import build_options
+from viewatlas.core.errors import UserError
+from viewatlas.core.registry import Implementation
 from viewatlas.testing.checks import ConformanceError
 
 

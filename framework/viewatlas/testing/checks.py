@@ -27,12 +27,12 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import pluggy
 from rapidfuzz import process
 
-from viewatlas import hookspecs
-from viewatlas.errors import PluginError, ViewatlasError
-from viewatlas.registry import SLOTS, Implementation, Provenance, Registry
+from viewatlas.core import hookspecs
+from viewatlas.core.errors import PluginError, ViewatlasError
+from viewatlas.core.registry import SLOTS, Implementation, Provenance, Registry
 
 if TYPE_CHECKING:
-    from viewatlas.sim.world import World
+    from viewatlas.world.world import World
 
 
 class ConformanceError(ViewatlasError, AssertionError):
@@ -57,7 +57,7 @@ def plugin_label(plugin: object) -> str:
 
 
 def hook_specs() -> dict[str, inspect.Signature]:
-    """Every hook spec of :mod:`viewatlas.hookspecs`, by name, with its signature."""
+    """Every hook spec of :mod:`viewatlas.core.hookspecs`, by name, with its signature."""
     specs: dict[str, inspect.Signature] = {}
     for name, value in vars(hookspecs).items():
         if name.startswith(HOOK_PREFIX) and hasattr(value, _SPEC_MARKER):
@@ -96,8 +96,8 @@ def _spec_name(attr: str, value: Any) -> str:
 def check_hookimpls(plugin: object) -> None:
     """Check that every hook implementation of ``plugin`` matches a spec and will be called.
 
-    Every attribute named ``viewatlas_*`` (or marked with :data:`viewatlas.hookspecs.hookimpl`)
-    must be a function named like a spec of :mod:`viewatlas.hookspecs`, be marked with
+    Every attribute named ``viewatlas_*`` (or marked with :data:`viewatlas.core.hookspecs.hookimpl`)
+    must be a function named like a spec of :mod:`viewatlas.core.hookspecs`, be marked with
     ``@hookimpl`` (pluggy ignores unmarked functions), take only arguments the spec has, give
     none of them a default value (pluggy silently calls such implementations without them),
     and not be a wrapper (registration hooks are called directly).
@@ -125,14 +125,14 @@ def check_hookimpls(plugin: object) -> None:
             best = process.extractOne(name, list(specs))
             hint = f"did you mean {best[0]}?" if best is not None else ""
             problems.append(
-                f"{where} matches no hook spec of viewatlas.hookspecs ({hint} rename it)"
+                f"{where} matches no hook spec of viewatlas.core.hookspecs ({hint} rename it)"
             )
             continue
         opts = getattr(value, _MARKER, None)
         if not isinstance(opts, dict):
             problems.append(
                 f"{where} is not marked with @hookimpl, so pluggy never calls it; decorate it "
-                f"with viewatlas.hookspecs.hookimpl"
+                f"with viewatlas.core.hookspecs.hookimpl"
             )
             continue
         if opts.get("wrapper") or opts.get("hookwrapper"):

@@ -1,8 +1,9 @@
-"""Conformance checks of the ``view_encoder`` slot (:class:`viewatlas.contracts.ViewEncoder`).
+"""Conformance checks of the ``view_encoder`` slot (:class:`viewatlas.core.contracts.ViewEncoder`).
 
-An encoder turns a view into a :class:`~viewatlas.contracts.Code`: symbols in scan order with
-one float32 descriptor row each (bearing in column :data:`~viewatlas.contracts.BEARING`, range in
-column :data:`~viewatlas.contracts.RANGE`). It must give equal codes for the same view, keep its
+An encoder turns a view into a :class:`~viewatlas.core.contracts.Code`: symbols in scan order
+with one float32 descriptor row each (bearing in column
+:data:`~viewatlas.core.contracts.BEARING`, range in column
+:data:`~viewatlas.core.contracts.RANGE`). It must give equal codes for the same view, keep its
 symbols under tiny noise, handle no-return beams and the field-of-view edges, and leave the view
 as it was.
 
@@ -22,15 +23,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import BEARING, RANGE, Code, CommandLimits, ComponentContext, View
-from viewatlas.errors import PluginError
+from viewatlas.core.contracts import BEARING, RANGE, Code, CommandLimits, ComponentContext, View
+from viewatlas.core.errors import PluginError
+from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.seeding import rng_for
-from viewatlas.sim.world import World
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
+from viewatlas.world.world import World
 
 EncoderSource = Implementation | Callable[..., Any]
 """A registered encoder implementation, or a bare factory ``factory(options, context)``."""
@@ -116,7 +117,7 @@ def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed
     """Build an encoder the way a run would, for checking it.
 
     Args:
-        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
             factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives the
             default options).
         options: an options instance, a mapping of option values (checked like a config
@@ -154,7 +155,7 @@ def _encode(encoder: Any, view: View, index: int) -> Code:
         ) from None
     if not isinstance(code, Code):
         raise ConformanceError(
-            f"encode() returned a {type(code).__name__}; return a viewatlas.contracts.Code."
+            f"encode() returned a {type(code).__name__}; return a viewatlas.core.contracts.Code."
         )
     return code
 
@@ -260,9 +261,9 @@ def check_encoder_code_shape_and_dtype(encoder: Any, views: Sequence[View] | Non
 def check_encoder_scan_order(encoder: Any, views: Sequence[View] | None = None) -> None:
     """Check that symbols come in scan order, inside the field of view, at positive ranges.
 
-    Bearings (column :data:`~viewatlas.contracts.BEARING`) must not decrease along the code and
+    Bearings (column :data:`~viewatlas.core.contracts.BEARING`) must not decrease along the code and
     must lie within the view's first and last bearing (float32 rounding allowed); ranges
-    (column :data:`~viewatlas.contracts.RANGE`) must be positive and at most the max range.
+    (column :data:`~viewatlas.core.contracts.RANGE`) must be positive and at most the max range.
 
     Raises:
         ConformanceError: a symbol is out of order, outside the field of view, or at a range

@@ -1,13 +1,13 @@
-"""Conformance checks of the ``loop_filters`` slot (:class:`viewatlas.contracts.LoopFilter`).
+"""Conformance checks of the ``loop_filters`` slot (:class:`viewatlas.core.contracts.LoopFilter`).
 
 A loop-closure filter gets the current view's code, its step and the candidate old reference
-views (:class:`~viewatlas.contracts.Candidates`) and returns the positions of those it keeps.
+views (:class:`~viewatlas.core.contracts.Candidates`) and returns the positions of those it keeps.
 It must return a subset of the positions it was given (integers, strictly increasing, in
 range), be idempotent (filtering what it kept keeps all of it), leave the candidates and the
 current code unchanged, and handle an empty candidate set. Capabilities it declares add checks:
 
 * ``"needs-compass"``: it needs the virtual compass; given a current view with no compass
-  reading (``Code.compass is None``) it raises :class:`~viewatlas.errors.ConfigError` saying
+  reading (``Code.compass is None``) it raises :class:`~viewatlas.core.errors.ConfigError` saying
   so. A filter that does not declare it must work with the compass off.
 * ``"heading-filter"``: its option ``limit_deg`` is a limit in degrees; it keeps exactly the
   candidates whose compass heading is within the limit of the current one (differences wrapped
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     ALPHABET,
     Candidates,
     Code,
@@ -41,10 +41,10 @@ from viewatlas.contracts import (
     LoopFilter,
     LoopFilterContext,
 )
-from viewatlas.errors import ConfigError, PluginError
+from viewatlas.core.errors import ConfigError, PluginError
+from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.seeding import rng_for
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
@@ -464,7 +464,7 @@ def check_filter_needs_compass(impl_or_factory: FilterSource, options: object = 
     """Check that a filter declaring ``"needs-compass"`` refuses a view without a reading.
 
     Given a current code with ``compass=None`` (the compass is off), ``select`` must raise
-    :class:`~viewatlas.errors.ConfigError` whose message names the compass, so that the run
+    :class:`~viewatlas.core.errors.ConfigError` whose message names the compass, so that the run
     stops with one sentence telling the user to turn it on.
 
     Raises:
@@ -485,12 +485,12 @@ def check_filter_needs_compass(impl_or_factory: FilterSource, options: object = 
     except Exception as exc:
         raise ConformanceError(
             f"select() on a current view without compass raised {type(exc).__name__}: {exc}; "
-            f"a filter declaring 'needs-compass' must raise viewatlas.errors.ConfigError "
+            f"a filter declaring 'needs-compass' must raise viewatlas.core.errors.ConfigError "
             f"saying it needs the compass on (compass.enabled = true)."
         ) from None
     raise ConformanceError(
         "select() accepted a current view without compass reading (compass=None), but the "
-        "filter declares 'needs-compass'; raise viewatlas.errors.ConfigError saying it needs "
+        "filter declares 'needs-compass'; raise viewatlas.core.errors.ConfigError saying it needs "
         "the compass on (compass.enabled = true)."
     )
 
@@ -585,7 +585,7 @@ def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = N
     """Check that a filter declaring ``"needs-oracle"`` asks the oracle and counts its calls.
 
     Without an oracle (``context.oracle is None``) its factory must raise
-    :class:`~viewatlas.errors.ConfigError`. With the kit's :class:`CountingOracle`, on the
+    :class:`~viewatlas.core.errors.ConfigError`. With the kit's :class:`CountingOracle`, on the
     mixed candidates (a doubtful case: many remain) it must call the oracle at least once, its
     attribute ``calls`` must equal the oracle's own count, and every candidate it keeps must
     be one the oracle confirmed.
@@ -604,13 +604,13 @@ def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = N
     except Exception as exc:
         raise ConformanceError(
             f"{where} without an oracle raised {type(exc).__name__}: {exc}; a filter declaring "
-            f"'needs-oracle' must raise viewatlas.errors.ConfigError when context.oracle is "
+            f"'needs-oracle' must raise viewatlas.core.errors.ConfigError when context.oracle is "
             f"None (it cannot run on replayed logs)."
         ) from None
     else:
         raise ConformanceError(
             f"{where} built without an oracle (context.oracle is None) but declares "
-            f"'needs-oracle'; raise viewatlas.errors.ConfigError saying it needs the "
+            f"'needs-oracle'; raise viewatlas.core.errors.ConfigError saying it needs the "
             f"simulator's oracle."
         )
     oracle = CountingOracle()

@@ -1,7 +1,8 @@
-"""Conformance checks of the ``heavy_change`` slot (:class:`viewatlas.contracts.HeavyChangeTest`).
+"""Conformance checks of the ``heavy_change`` slot
+(:class:`viewatlas.core.contracts.HeavyChangeTest`).
 
 A heavy-change test (THC) compares two codes and returns a
-:class:`~viewatlas.contracts.HeavyChange`: the decision, the score it thresholds and the
+:class:`~viewatlas.core.contracts.HeavyChange`: the decision, the score it thresholds and the
 editorial prescription (EP) it used. It must never call a code heavy against itself, be
 symmetric when it declares the capability ``"symmetric"``, give in :meth:`compare_many` the
 decisions of :meth:`compare`, decide from what the EP edits (not only from how many edits there
@@ -27,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein
 
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     BEARING,
     RANGE,
     Code,
@@ -35,13 +36,13 @@ from viewatlas.contracts import (
     ComponentContext,
     HeavyChange,
 )
-from viewatlas.errors import PluginError
+from viewatlas.core.errors import PluginError
+from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.seeding import rng_for
-from viewatlas.sim.world import World
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.world.world import World
 
 HeavyChangeSource = Implementation | Callable[..., Any]
 """A registered heavy-change implementation, or a bare factory ``factory(options, context)``."""
@@ -199,7 +200,7 @@ def make_heavy_change(
     """Build a heavy-change test the way a run would, for checking it.
 
     Args:
-        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
             factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives the
             default options).
         options: an options instance, a mapping of option values (checked like a config
@@ -240,7 +241,7 @@ def _compare(test: Any, a: Code, b: Code, what: str) -> HeavyChange:
     if not isinstance(result, HeavyChange):
         raise ConformanceError(
             f"compare() of {what} returned a {type(result).__name__}; return a "
-            f"viewatlas.contracts.HeavyChange."
+            f"viewatlas.core.contracts.HeavyChange."
         )
     return result
 

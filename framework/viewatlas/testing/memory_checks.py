@@ -1,4 +1,5 @@
-"""Conformance checks of the ``inverse_memory`` slot (:class:`viewatlas.contracts.InverseMemory`).
+"""Conformance checks of the ``inverse_memory`` slot
+(:class:`viewatlas.core.contracts.InverseMemory`).
 
 An inverse memory must train deterministically (two memories trained on the same pairs
 estimate the same), estimate the zero command between a code and itself, estimate commands
@@ -30,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import (
+from viewatlas.core.contracts import (
     ALPHABET,
     ZERO_COMMAND,
     Code,
@@ -41,10 +42,10 @@ from viewatlas.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.errors import PluginError
+from viewatlas.core.errors import PluginError
+from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.seeding import rng_for
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 
@@ -354,7 +355,7 @@ def _estimates(memory: InverseMemory, pairs: Sequence[CommandPair]) -> list[Comm
         if estimate is not None and not isinstance(estimate, Command):
             raise ConformanceError(
                 f"estimate() on held-out pair {i} returned a {type(estimate).__name__}; return a "
-                f"viewatlas.contracts.Command or None."
+                f"viewatlas.core.contracts.Command or None."
             )
         out.append(estimate)
     return out
@@ -556,7 +557,7 @@ def check_memory_does_not_mutate(impl_or_factory: MemorySource, options: object 
 
 def check_memory_reachability(impl_or_factory: MemorySource, options: object = None) -> None:
     """Check the test on reachability (TR): a code is reachable from itself with the zero
-    command; ``reachable()`` returns a :class:`~viewatlas.contracts.Reachability` whose
+    command; ``reachable()`` returns a :class:`~viewatlas.core.contracts.Reachability` whose
     positive answers carry a command; it accepts at least :data:`MIN_ACCEPTED` of held-out
     one-command pairs and at most :data:`MAX_ACCEPTED_OFF_HEADING` of pairs turned
     :data:`OFF_HEADING_DEG` beyond their command (strict on heading).
@@ -576,7 +577,7 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
         if not isinstance(result, Reachability):
             raise ConformanceError(
                 f"reachable() on {what} returned a {type(result).__name__}; return a "
-                f"viewatlas.contracts.Reachability."
+                f"viewatlas.core.contracts.Reachability."
             )
         if result.reachable and result.command is None:
             raise ConformanceError(

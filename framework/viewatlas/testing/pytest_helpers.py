@@ -27,7 +27,7 @@ from viewatlas.testing.report import run_planned as _run_planned
 
 if TYPE_CHECKING:
     from viewatlas.host import PluginHost
-    from viewatlas.sim.world import World
+    from viewatlas.world.world import World
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 

@@ -1,6 +1,6 @@
-"""Conformance checks of the ``replay`` slot (:class:`viewatlas.sim.contracts.ReplaySource`).
+"""Conformance checks of the ``replay`` slot (:class:`viewatlas.world.protocols.ReplaySource`).
 
-A replay source reads a recorded log and yields :class:`~viewatlas.sim.contracts.Scan`
+A replay source reads a recorded log and yields :class:`~viewatlas.world.protocols.Scan`
 records. A generic kit cannot know a log format, so a source that wants the full checks
 declares the capability ``"sample"`` and provides ``write_sample(directory, *, malformed=False)
 -> Path`` (a static method of its factory class, or an attribute of its factory function). It
@@ -26,15 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from viewatlas.contracts import View
-from viewatlas.errors import PluginError, UserError
+from viewatlas.core.contracts import View
+from viewatlas.core.errors import PluginError, UserError
+from viewatlas.core.registry import Implementation
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.world import World
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
+from viewatlas.world.world import World
 
 ReplaySourceLike = Implementation | Callable[..., Any]
 """A registered replay implementation, or a bare factory ``factory(options, context)``."""
@@ -106,7 +106,7 @@ def make_replay(
     """Build a replay source on the log at ``path`` the way ``viewatlas replay`` would.
 
     Args:
-        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
             factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives
             the default options).
         path: the log; the factory gets ``ReplayContext(path, skip_bad)``.
@@ -154,7 +154,7 @@ def read_scans(replay: ReplaySource, what: str = "the log") -> list[Scan]:
         if not isinstance(scan, Scan):
             raise ConformanceError(
                 f"scans() gave a {type(scan).__name__} as record {k} of {what}; yield "
-                f"viewatlas.sim.contracts.Scan records."
+                f"viewatlas.world.protocols.Scan records."
             )
     return scans
 
@@ -227,7 +227,7 @@ def check_replay_scans(replay: ReplaySource) -> None:
         if scan.reference is not None and not isinstance(scan.reference, Pose):
             raise ConformanceError(
                 f"{label} has a reference of type {type(scan.reference).__name__}; give a "
-                f"viewatlas.sim.pose.Pose, or None when the log has no reference pose."
+                f"viewatlas.world.pose.Pose, or None when the log has no reference pose."
             )
         stamp = scan.timestamp
         if (
@@ -244,7 +244,7 @@ def check_replay_scans(replay: ReplaySource) -> None:
 def _check_view(view: object, label: str, beams: int | None) -> int:
     if not isinstance(view, View):
         raise ConformanceError(
-            f"{label}: its view is a {type(view).__name__}; give a viewatlas.contracts.View."
+            f"{label}: its view is a {type(view).__name__}; give a viewatlas.core.contracts.View."
         )
     for name in ("ranges", "bearings"):
         array = getattr(view, name)
@@ -413,10 +413,10 @@ def check_replay_contract(impl_or_factory: ReplaySourceLike, options: object = N
 
 
 def check_replay_missing_file(impl_or_factory: ReplaySourceLike, options: object = None) -> None:
-    """Check that a log that does not exist is a :class:`~viewatlas.errors.UserError`.
+    """Check that a log that does not exist is a :class:`~viewatlas.core.errors.UserError`.
 
     Building the source on a path that does not exist, or reading its scans, must raise a
-    ``UserError`` (such as :class:`~viewatlas.errors.LogError`) whose message names the path,
+    ``UserError`` (such as :class:`~viewatlas.core.errors.LogError`) whose message names the path,
     so that ``viewatlas replay`` ends with one sentence instead of a traceback; no other
     exception, and no scans.
 
@@ -444,19 +444,19 @@ def check_replay_missing_file(impl_or_factory: ReplaySourceLike, options: object
         except Exception as exc:
             raise ConformanceError(
                 f"{src.where}: {stage} a log that does not exist raised {_reason(exc)}; raise "
-                f"viewatlas.errors.UserError (LogError) naming the path instead, so that the "
+                f"viewatlas.core.errors.UserError (LogError) naming the path instead, so that the "
                 f"user gets one sentence, not a traceback."
             ) from None
     raise ConformanceError(
         f"{src.where}: reading a log that does not exist ({path}) gave {count} scan(s) and no "
-        f"error; raise viewatlas.errors.UserError (LogError) naming the path."
+        f"error; raise viewatlas.core.errors.UserError (LogError) naming the path."
     )
 
 
 def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = None) -> None:
     """Check how the source meets the malformed record of its malformed sample.
 
-    Without ``skip_bad``, reading it must raise a :class:`~viewatlas.errors.UserError` whose
+    Without ``skip_bad``, reading it must raise a :class:`~viewatlas.core.errors.UserError` whose
     message names the file. With ``skip_bad``, it must give one scan fewer than the valid
     sample and count ``skipped == 1``.
 
@@ -484,13 +484,13 @@ def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = 
         except Exception as exc:
             raise ConformanceError(
                 f"{src.where}: the malformed record of its sample raised {_reason(exc)}; raise "
-                f"viewatlas.errors.UserError (LogError) naming the file, where in it, and what "
-                f"is wrong."
+                f"viewatlas.core.errors.UserError (LogError) naming the file, where in it, and "
+                f"what is wrong."
             ) from None
         else:
             raise ConformanceError(
                 f"{src.where}: its malformed sample read without an error ({count} scans); "
-                f"without skip_bad, a malformed record raises viewatlas.errors.UserError "
+                f"without skip_bad, a malformed record raises viewatlas.core.errors.UserError "
                 f"(LogError) naming the file (or write_sample(malformed=True) wrote no "
                 f"malformed record)."
             )

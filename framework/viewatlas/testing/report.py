@@ -12,8 +12,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, TextIO
 
-from viewatlas.errors import PluginError
-from viewatlas.registry import SLOTS, Implementation, unknown_name_message
+from viewatlas.core.errors import PluginError
+from viewatlas.core.registry import SLOTS, Implementation, unknown_name_message
 from viewatlas.testing.checks import (
     PLUGIN_CHECKS,
     ConformanceError,
@@ -25,7 +25,7 @@ from viewatlas.testing.checks import (
 
 if TYPE_CHECKING:
     from viewatlas.host import PluginHost
-    from viewatlas.sim.world import World
+    from viewatlas.world.world import World
 
 Status = Literal["passed", "failed", "skipped"]
 

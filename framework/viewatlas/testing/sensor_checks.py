@@ -1,7 +1,7 @@
-"""Conformance checks of the ``sensor`` slot (:class:`viewatlas.sim.contracts.Sensor`).
+"""Conformance checks of the ``sensor`` slot (:class:`viewatlas.world.protocols.Sensor`).
 
 A sensor must give float64 ranges of a fixed shape, strictly increasing bearings inside its
-field of view, no NaN, no-return beams as its :class:`~viewatlas.sim.contracts.SensorInfo`
+field of view, no NaN, no-return beams as its :class:`~viewatlas.world.protocols.SensorInfo`
 declares, the same views for the same seed, and must not change what it is given.
 
 Checks of one built sensor take ``(sensor, poses=None)``; checks that need to build sensors
@@ -17,24 +17,26 @@ import functools
 import math
 import weakref
 from collections.abc import Callable, Iterable
-from typing import Any, get_args
+from typing import TYPE_CHECKING, Any, get_args
 
+import cv2
 import numpy as np
-from matplotlib.path import Path as PolygonPath
 from numpy.typing import NDArray
 
-from viewatlas.contracts import NoReturn, View, ViewBatch
-from viewatlas.errors import PluginError
+from viewatlas.core.contracts import NoReturn, View, ViewBatch
+from viewatlas.core.errors import PluginError
+from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
-from viewatlas.registry import Implementation
-from viewatlas.seeding import rng_for
-from viewatlas.sim.compass import Compass
-from viewatlas.sim.contracts import Sensor, SensorContext, SensorInfo
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import World
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.world.compass import Compass
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import Sensor, SensorContext, SensorInfo
+from viewatlas.world.world import World
+
+if TYPE_CHECKING:  # the scene loads open3d: only the checks that cast rays build one
+    from viewatlas.world.scene import WorldScene
 
 SensorSource = Implementation | Callable[..., Any]
 """A registered sensor implementation, or a bare factory ``factory(options, context)``."""
@@ -55,7 +57,7 @@ MISS_MARGIN = 1.05
 @functools.cache
 def paper_world() -> World:
     """The embedded paper world, the kit's default (loaded once)."""
-    from viewatlas.sim.world import load_world
+    from viewatlas.world.world import load_world
 
     world: World = load_world("paper")
     return world
@@ -66,6 +68,8 @@ _SCENES: weakref.WeakKeyDictionary[World, WorldScene] = weakref.WeakKeyDictionar
 
 def world_scene(world: World) -> WorldScene:
     """The ray-casting scene of ``world``, built once per world and shared."""
+    from viewatlas.world.scene import WorldScene
+
     scene = _SCENES.get(world)
     if scene is None:
         scene = _SCENES[world] = WorldScene(world)
@@ -104,7 +108,8 @@ def _spread_poses(world: World, count: int) -> NDArray[np.float64]:
     points = np.column_stack([gx.ravel(), gy.ravel()])
     free = world_scene(world).clearance(points) >= margin
     for polygon in world.obstacles:
-        free &= ~PolygonPath(polygon).contains_points(points)
+        contour = np.asarray(polygon, dtype=np.float32)
+        free &= [cv2.pointPolygonTest(contour, (float(x), float(y)), False) < 0 for x, y in points]
     points = points[free]
     start = world.robot.start
     chosen = [np.array([start.x, start.y])]
@@ -151,7 +156,7 @@ def make_sensor(
     """Build a sensor the way a run would, for checking it.
 
     Args:
-        impl_or_factory: a registered :class:`~viewatlas.registry.Implementation`, or a bare
+        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
             factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives
             the default options).
         options: an options instance, a mapping of option values (checked like a config
@@ -191,7 +196,8 @@ def _info(sensor: Sensor) -> SensorInfo:
     info = sensor.info
     if not isinstance(info, SensorInfo):
         raise ConformanceError(
-            f"sensor.info is a {type(info).__name__}; return a viewatlas.sim.contracts.SensorInfo."
+            f"sensor.info is a {type(info).__name__}; return a "
+            f"viewatlas.world.protocols.SensorInfo."
         )
     return info
 
@@ -214,7 +220,7 @@ def _sense_all(sensor: Sensor, poses: NDArray[np.float64], *, keep: bool = True)
             ) from None
         if not isinstance(view, View):
             raise ConformanceError(
-                f"sense() returned a {type(view).__name__}; return a viewatlas.contracts.View."
+                f"sense() returned a {type(view).__name__}; return a viewatlas.core.contracts.View."
             )
         if keep and isinstance(view.ranges, np.ndarray):
             view = View(
@@ -235,7 +241,7 @@ def _sense_batch(sensor: Sensor, poses: NDArray[np.float64]) -> ViewBatch:
     if not isinstance(batch, ViewBatch):
         raise ConformanceError(
             f"sense_batch() returned a {type(batch).__name__}; return a "
-            f"viewatlas.contracts.ViewBatch."
+            f"viewatlas.core.contracts.ViewBatch."
         )
     return batch
 

@@ -35,8 +35,8 @@ from typing import Any, Literal, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.sim.contracts import Scan
-from viewatlas.sim.pose import compose
+from viewatlas.world.pose import compose
+from viewatlas.world.protocols import Scan
 
 ODOMETRY_ZERO_SHARE = 0.5
 """``odometry-zero`` is raised when more than this share of the increments are exactly zero.

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from viewatlas.contracts import Command, View
-from viewatlas.sim.pose import Pose
+from viewatlas.core.contracts import Command, View
+from viewatlas.world.pose import Pose
 
 
 @dataclass(frozen=True, slots=True)

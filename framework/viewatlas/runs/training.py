@@ -21,11 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import Command, CommandLimits, CommandPair, InverseMemory, ViewEncoder
-from viewatlas.sim.contracts import Sensor
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.session import Session
-from viewatlas.sim.simulator import Simulator
+from viewatlas.core.contracts import Command, CommandLimits, CommandPair, InverseMemory, ViewEncoder
+from viewatlas.world.protocols import Sensor
+from viewatlas.world.pose import Pose
+from viewatlas.runs.session import Session
+from viewatlas.world.simulator import Simulator
 
 _BATCH = 256
 """Poses drawn, and views sensed, per batch."""

@@ -1,6 +1,6 @@
 """A run on the simulator side: the world, the simulator, the sensor, the observers.
 
-A :class:`Session` is built from a :class:`~viewatlas.config.Config` and a
+A :class:`Session` is built from a :class:`~viewatlas.core.config.Config` and a
 :class:`~viewatlas.host.PluginHost`. It owns the true pose (through its simulator) and hands
 views, never poses, to whatever learns from them.
 """
@@ -13,31 +13,31 @@ from typing import TYPE_CHECKING, Any
 from psygnal import Signal
 from tqdm import tqdm
 
-from viewatlas.config import Config
-from viewatlas.contracts import Command, CommandLimits, View
-from viewatlas.errors import ConfigError
+from viewatlas.core.config import Config
+from viewatlas.core.contracts import Command, CommandLimits, View
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
-from viewatlas.runinfo import describe_plugins
-from viewatlas.seeding import rng_for
-from viewatlas.sim.compass import Compass
-from viewatlas.sim.contracts import Observer, Sensor, SensorContext
-from viewatlas.sim.drivers import Driver
-from viewatlas.sim.events import StepDone, ViewSensed
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import World
+from viewatlas.runs.runinfo import describe_plugins
+from viewatlas.core.seeding import rng_for
+from viewatlas.world.compass import Compass
+from viewatlas.world.protocols import Observer, Sensor, SensorContext
+from viewatlas.world.drivers import Driver
+from viewatlas.world.events import StepDone, ViewSensed
+from viewatlas.world.pose import Pose
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import World
 
 if TYPE_CHECKING:
     from viewatlas.learning.learner import Learner
-    from viewatlas.sim.evaluation import GroundTruth
+    from viewatlas.truth.evaluation import GroundTruth
 
 
 class Session:
     """One run: a world, its simulator, the configured sensor and observers.
 
     Signals:
-        view_sensed: emitted with a :class:`~viewatlas.sim.events.ViewSensed` after each view
+        view_sensed: emitted with a :class:`~viewatlas.world.events.ViewSensed` after each view
             the sensor produces. The simulator's own ``step_done`` is emitted after each
             command.
     """

@@ -2,10 +2,10 @@
 
 A command is the paper's robot control: turn in place by ``turn`` radians, then move ``move``
 straight ahead, with ``|turn| < max_turn`` and ``0 <= move < max_move``
-(:class:`~viewatlas.contracts.CommandLimits`). The robot is a disc of radius
+(:class:`~viewatlas.core.contracts.CommandLimits`). The robot is a disc of radius
 ``world.robot.radius``. A move that would make the disc touch a wall or an obstacle edge is
 shortened to stop a safety margin (``1e-6`` of the workspace size) before contact, and the step's
-:class:`~viewatlas.sim.events.StepDone` says so.
+:class:`~viewatlas.world.events.StepDone` says so.
 
 The contact distance is computed exactly: the disc's centre moving along a ray touches an edge
 when the ray enters the edge's *capsule* (the set of points within the radius of the segment),
@@ -22,12 +22,12 @@ import numpy as np
 from numpy.typing import NDArray
 from psygnal import Signal
 
-from viewatlas.contracts import Command, CommandLimits
-from viewatlas.errors import WorldError
-from viewatlas.sim.events import StepDone
-from viewatlas.sim.pose import Pose, wrap_angle
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import World
+from viewatlas.core.contracts import Command, CommandLimits
+from viewatlas.core.errors import WorldError
+from viewatlas.world.events import StepDone
+from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import World
 
 SAFETY_MARGIN = 1e-6
 """How far before contact a shortened move stops, as a fraction of the workspace size."""
@@ -47,7 +47,7 @@ class Simulator:
         WorldError: the start pose collides with a wall or an obstacle.
 
     Signals:
-        step_done: emitted with a :class:`~viewatlas.sim.events.StepDone` after each command,
+        step_done: emitted with a :class:`~viewatlas.world.events.StepDone` after each command,
             once the pose has changed.
     """
 

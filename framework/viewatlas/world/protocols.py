@@ -1,7 +1,7 @@
-"""Contracts of the simulator-side slots: the sensor and the observers.
+"""Contracts of the pose-side slots: the sensor, the observers and the replay source.
 
 These see poses, so they live on the simulator side of the coordinate firewall. The
-learning-side contracts are in :mod:`viewatlas.contracts`.
+learning-side contracts are in :mod:`viewatlas.core.contracts`.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.contracts import NoReturn, View, ViewBatch
-from viewatlas.sim.compass import Compass
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import World
+from viewatlas.core.contracts import NoReturn, View, ViewBatch
+from viewatlas.world.compass import Compass
+from viewatlas.world.pose import Pose
 
-if TYPE_CHECKING:
-    from viewatlas.sim.session import Session
+if TYPE_CHECKING:  # the protocols load neither open3d nor a world file reader
+    from viewatlas.runs.session import Session
+    from viewatlas.world.scene import WorldScene
+    from viewatlas.world.world import World
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,7 +144,7 @@ class ReplaySource(Protocol):
 
     Replay sources take a log instead of a pose, so they have their own slot beside
     ``sensor``. A source reads the file given in its :class:`ReplayContext`. A malformed line
-    or message raises :class:`viewatlas.errors.UserError` naming the file, where in it, and
+    or message raises :class:`viewatlas.core.errors.UserError` naming the file, where in it, and
     what is wrong, unless ``skip_bad`` is set: then it is skipped and counted in
     :attr:`skipped`. Readings that are NaN, negative or at or beyond the max range are no
     returns (``inf``).

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.errors import LogError
-from viewatlas.sim.contracts import Scan
+from viewatlas.core.errors import LogError
+from viewatlas.world.protocols import Scan
 
 TIMESTAMP_TOLERANCE = 1e-3
 """A reference line's time stamp may differ from its scan's by this many seconds at most."""

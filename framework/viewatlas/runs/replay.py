@@ -16,7 +16,7 @@ are the log's own: ``recorded.limit_quantile`` of its turns and moves, times
 (every ``recorded.held_out_every``-th one held out to measure it); (3) learn VIEWS and ATLAS
 over the flow; (4) write the model, the statistics, ``replay.png`` and ``report.json``.
 
-**Reference.** The poses come from a ``--reference`` file (:mod:`viewatlas.sim.reference`) if
+**Reference.** The poses come from a ``--reference`` file (:mod:`viewatlas.truth.reference`) if
 one is given, else from the log's scans. Without any (a bag without a reference topic), the run
 learns and writes everything but the ground-truth figures, which ``report.json`` gives as
 ``null`` beside ``"reference": null``, and ``replay.png`` draws the dead-reckoned odometry. A
@@ -36,10 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.atomic import write_json
-from viewatlas.config import Config
-from viewatlas.contracts import Command, CommandLimits, CommandPair
-from viewatlas.errors import LogError
+from viewatlas.core.atomic import write_json
+from viewatlas.core.config import Config
+from viewatlas.core.contracts import Command, CommandLimits, CommandPair
+from viewatlas.core.errors import LogError
 from viewatlas.host import PluginHost
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
@@ -47,16 +47,16 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
-from viewatlas.sim.closures import ClosureLog
-from viewatlas.sim.contracts import ReplayContext, ReplaySource, Scan
-from viewatlas.sim.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
-from viewatlas.sim.evaluation import EventJudge
-from viewatlas.sim.learn_run import build_components
-from viewatlas.sim.log_checks import beam_evidence_of, inspect_scans, print_warnings
-from viewatlas.sim.pose import compose
-from viewatlas.sim.reference import read_reference
-from viewatlas.sim.training import memory_error
+from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
+from viewatlas.truth.closures import ClosureLog
+from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
+from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
+from viewatlas.truth.evaluation import EventJudge
+from viewatlas.runs.learn import build_components
+from viewatlas.world.log_checks import beam_evidence_of, inspect_scans, print_warnings
+from viewatlas.world.pose import compose
+from viewatlas.truth.reference import read_reference
+from viewatlas.runs.training import memory_error
 
 NAMED_CONFIG = "laser-logs"
 """The named config ``viewatlas replay`` starts from (``viewatlas/defaults/laser-logs.toml``)."""
@@ -241,7 +241,7 @@ class ReplayRun:
         log: the log file or bag.
         out_dir: where the outputs go.
         skip_bad: skip malformed lines or messages instead of stopping.
-        reference: a reference trajectory file (:mod:`viewatlas.sim.reference`) whose poses
+        reference: a reference trajectory file (:mod:`viewatlas.truth.reference`) whose poses
             replace those the log carries.
         progress: show progress bars.
         command: the command line, recorded in ``run.json``.
@@ -297,7 +297,7 @@ class ReplayRun:
         """All stages; returns the files written."""
         if not self.scans:
             self.read()
-        # Degenerate input (viewatlas.sim.log_checks): warned on stderr, kept in report.json.
+        # Degenerate input (viewatlas.world.log_checks): warned on stderr, kept in report.json.
         evidence = beam_evidence_of(self.source)
         self.warnings = inspect_scans(self.scans, evidence=evidence)
         print_warnings(self.warnings)

@@ -17,8 +17,8 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.world import World
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.world import World
 
 _PUSH = 1.05
 """Corners are pushed out by this times the robot's radius."""

@@ -1,7 +1,7 @@
 """Named implementations of one component slot.
 
 Plugins add named factories to a :class:`Registry` from their registration hook (see
-:mod:`viewatlas.hookspecs`); the configuration then picks an implementation by name. The host
+:mod:`viewatlas.core.hookspecs`); the configuration then picks an implementation by name. The host
 freezes every registry once registration is over, so nothing changes during a run.
 """
 
@@ -14,7 +14,7 @@ from typing import Any
 
 from rapidfuzz import process
 
-from viewatlas.errors import PluginError
+from viewatlas.core.errors import PluginError
 
 SLOTS: tuple[str, ...] = (
     "sensor",

@@ -2,10 +2,10 @@
 
 :func:`random_world` makes a valid world with a closed loop route from a seed: first the loop,
 then random obstacles placed where they keep clear of it. :func:`world_to_toml` and
-:func:`write_world` write any world in the format :func:`~viewatlas.sim.world.load_world`
+:func:`write_world` write any world in the format :func:`~viewatlas.world.world.load_world`
 reads, so that loading the file gives the same world back.
 
->>> from viewatlas.sim.world import describe_world
+>>> from viewatlas.world.world import describe_world
 >>> describe_world(random_world(3))  # doctest: +ELLIPSIS
 "random-3: size 100, 7 obstacles, 1 route ('loop', closed, ... points), robot radius 1.5"
 """
@@ -23,10 +23,10 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
-from viewatlas.atomic import write_text
-from viewatlas.errors import WorldError
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.world import (
+from viewatlas.core.atomic import write_text
+from viewatlas.core.errors import WorldError
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import (
     Robot,
     Route,
     World,
@@ -216,7 +216,7 @@ def world_to_toml(world: World, header: str) -> str:
     """``world`` as the text of a TOML world file, ``header`` as its leading comment.
 
     Every field is written, the wall height and the route's ``closed`` flag included, so that
-    :func:`~viewatlas.sim.world.load_world` reads back the same world (the start heading goes
+    :func:`~viewatlas.world.world.load_world` reads back the same world (the start heading goes
     through degrees and back, to within 1e-12 radians). A PNG world is written with its traced
     polygons, as a plain TOML world.
 

@@ -29,10 +29,10 @@ from typing import IO, Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from viewatlas.atomic import write_with
+from viewatlas.core.atomic import write_with
+from viewatlas.drawing import save_figure
 from viewatlas.learning.events import ClosureTested
 from viewatlas.learning.learner import Learner
-from viewatlas.sim.drawing import save_figure
 
 COLUMNS = (
     "scan",

@@ -7,15 +7,15 @@ A plugin is a module (or any object) with functions named like these specs and d
     my-sensor = "my_package.my_module"
 
 There is one registration hook per component slot. Each receives the slot's
-:class:`~viewatlas.registry.Registry` and adds named factories to it; the configuration then
+:class:`~viewatlas.core.registry.Registry` and adds named factories to it; the configuration then
 selects one implementation by name (``[sensor] use = "range1d"``), or an ordered list of them
 for ``loop_filters`` and ``observers``. Selection never depends on the order pluggy calls the
 hooks in, and a name registered twice is an error naming both plugins.
 
 Every factory is called as ``factory(options, context)``: ``options`` is an instance of the
-options dataclass given to :meth:`~viewatlas.registry.Registry.add`, filled from the
+options dataclass given to :meth:`~viewatlas.core.registry.Registry.add`, filled from the
 configuration, and ``context`` is the slot's context (the world and the seeded random generator
-for a sensor; see :mod:`viewatlas.sim.contracts` and :mod:`viewatlas.contracts`). What the
+for a sensor; see :mod:`viewatlas.world.protocols` and :mod:`viewatlas.core.contracts`). What the
 factory returns must satisfy the slot's Protocol; the host checks it before a run starts.
 
 Hook implementations must not give their arguments defaults: pluggy silently calls such
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 import pluggy
 
 if TYPE_CHECKING:
-    from viewatlas.registry import Registry
+    from viewatlas.core.registry import Registry
 
 PROJECT = "viewatlas"
 ENTRY_POINT_GROUP = "viewatlas.plugins"
@@ -46,8 +46,8 @@ def viewatlas_register_sensor(registry: Registry) -> None:
 
     Called once, when the plugin host starts, before any run. Add factories with
     ``registry.add(name, factory, options=Options)``. A factory is called as
-    ``factory(options, context)`` with a :class:`viewatlas.sim.contracts.SensorContext` and must
-    return an object satisfying :class:`viewatlas.sim.contracts.Sensor`: ranges as float64, beam
+    ``factory(options, context)`` with a :class:`viewatlas.world.protocols.SensorContext` and must
+    return an object satisfying :class:`viewatlas.world.protocols.Sensor`: ranges as float64, beam
     bearings strictly increasing relative to the heading, no NaN, no-return beams as declared,
     deterministic for a fixed seed.
 
@@ -61,7 +61,7 @@ def viewatlas_register_view_encoder(registry: Registry) -> None:
     """Register view encoders: what turns a view into a code for comparison.
 
     Called once, when the plugin host starts. A factory returns an object satisfying
-    :class:`viewatlas.contracts.ViewEncoder`: encoding the same view twice gives equal codes,
+    :class:`viewatlas.core.contracts.ViewEncoder`: encoding the same view twice gives equal codes,
     and the encoding is stable under tiny noise.
 
     Args:
@@ -74,8 +74,8 @@ def viewatlas_register_heavy_change(registry: Registry) -> None:
     """Register heavy-change tests (THC): is there a qualitative change between two codes?
 
     Called once, when the plugin host starts. A factory returns an object satisfying
-    :class:`viewatlas.contracts.HeavyChangeTest`: a code against itself is never a heavy change,
-    and the decision comes with its score and the editorial prescription used.
+    :class:`viewatlas.core.contracts.HeavyChangeTest`: a code against itself is never a heavy
+    change, and the decision comes with its score and the editorial prescription used.
 
     Args:
         registry: the heavy-change registry.
@@ -87,7 +87,7 @@ def viewatlas_register_inverse_memory(registry: Registry) -> None:
     """Register inverse memories: command estimates for a wanted change of views.
 
     Called once, when the plugin host starts. A factory returns an object satisfying
-    :class:`viewatlas.contracts.InverseMemory`: trained from {command; change of views} pairs,
+    :class:`viewatlas.core.contracts.InverseMemory`: trained from {command; change of views} pairs,
     deterministic for a seed, and estimating the zero command between a view and itself.
 
     Args:
@@ -100,7 +100,7 @@ def viewatlas_register_loop_filters(registry: Registry) -> None:
     """Register loop-closure filters, applied in the order the configuration lists them.
 
     Called once, when the plugin host starts. A factory returns an object satisfying
-    :class:`viewatlas.contracts.LoopFilter`: it returns a subset of the candidates it gets and
+    :class:`viewatlas.core.contracts.LoopFilter`: it returns a subset of the candidates it gets and
     is idempotent.
 
     Args:
@@ -113,7 +113,7 @@ def viewatlas_register_observers(registry: Registry) -> None:
     """Register observers: image dumps, statistics and other receivers of a run's signals.
 
     Called once, when the plugin host starts. A factory returns an object satisfying
-    :class:`viewatlas.sim.contracts.Observer`: it connects to the run's signals, and writes its
+    :class:`viewatlas.world.protocols.Observer`: it connects to the run's signals, and writes its
     files into the run's output folder when the run closes.
 
     Args:
@@ -126,9 +126,9 @@ def viewatlas_register_replay(registry: Registry) -> None:
     """Register replay sources: readers of recorded 2D laser logs (CARMEN, ROS bags).
 
     A factory is called as ``factory(options, context)`` with a
-    :class:`viewatlas.sim.contracts.ReplayContext` and must return an object satisfying
-    :class:`viewatlas.sim.contracts.ReplaySource`: its ``scans()`` yields
-    :class:`viewatlas.sim.contracts.Scan` records in log order.
+    :class:`viewatlas.world.protocols.ReplayContext` and must return an object satisfying
+    :class:`viewatlas.world.protocols.ReplaySource`: its ``scans()`` yields
+    :class:`viewatlas.world.protocols.Scan` records in log order.
 
     Args:
         registry: the replay registry.

@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from viewatlas import __version__
-from viewatlas.atomic import write_json, write_text
-from viewatlas.config import Config, build_options
+from viewatlas.core.atomic import write_json, write_text
+from viewatlas.core.config import Config, build_options
 from viewatlas.host import PluginHost
-from viewatlas.registry import MULTI_SLOTS, SLOTS
+from viewatlas.core.registry import MULTI_SLOTS, SLOTS
 
 RUN_FILE = "run.json"
 CONFIG_FILE = "config.toml"

@@ -3,7 +3,7 @@
 A world is a TOML file (see ``worlds/paper.toml`` and ``docs/worlds.md``) or a black-and-white
 PNG (black = obstacle) with a TOML sidecar giving the scale, the robot and the routes.
 :func:`load_world` reads either (or an embedded world by name) and validates it: every mistake
-is a :class:`~viewatlas.errors.WorldError` whose one sentence names the file and the field.
+is a :class:`~viewatlas.core.errors.WorldError` whose one sentence names the file and the field.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.errors import WorldError
-from viewatlas.sim.pose import Pose
+from viewatlas.core.errors import WorldError
+from viewatlas.world.pose import Pose
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,7 +68,7 @@ class World:
         Raises:
             WorldError: the world has no such route (the message lists the routes it has).
         """
-        from viewatlas.errors import WorldError
+        from viewatlas.core.errors import WorldError
 
         for route in self.routes:
             if route.name == name:

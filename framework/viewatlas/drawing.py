@@ -7,7 +7,7 @@ triangle, and (c) the robocentric 1D range image.
 
 Example:
     >>> import tempfile, pathlib
-    >>> from viewatlas.sim.world import Robot, World
+    >>> from viewatlas.world.world import Robot, World
     >>> world = World("box", 10.0, Robot(Pose(5.0, 5.0, 0.0), 0.5), ())
     >>> fig = supervisor_figure(world, world.robot.start)
     >>> path = save_figure(fig, pathlib.Path(tempfile.mkdtemp()) / "supervisor.png")
@@ -31,10 +31,11 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon, Rectangle
 from numpy.typing import ArrayLike, NDArray
 
-from viewatlas.atomic import atomic_path
-from viewatlas.contracts import View
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.world import World
+from viewatlas.core.atomic import atomic_path
+from viewatlas.core.contracts import View
+from viewatlas.world.colours import obstacle_colours
+from viewatlas.world.pose import Pose
+from viewatlas.world.world import World
 
 ROBOT_COLOUR = "#111111"
 """The robot's dark triangle."""
@@ -43,19 +44,6 @@ ROUTE_COLOUR = "#555555"
 TRAJECTORY_COLOUR = "#1f5fbf"
 BEAM_COLOUR = "#d62728"
 NO_RETURN_COLOUR = "#f4b6b6"
-
-
-def obstacle_colours(n: int) -> list[tuple[float, float, float, float]]:
-    """``n`` fill colours for obstacles: tab10 without its grey, then tab20's, cycled.
-
-    >>> len(set(obstacle_colours(9)))
-    9
-    """
-    tab10 = mpl.colormaps["tab10"]
-    tab20 = mpl.colormaps["tab20"]
-    palette = [tab10(i) for i in range(10) if i != 7]
-    palette += [tab20(i) for i in range(1, 20, 2) if i not in (14, 15)]
-    return [palette[i % len(palette)] for i in range(n)]
 
 
 def _new_figure(size: tuple[float, float], dpi: float) -> tuple[Figure, FigureCanvasAgg]:

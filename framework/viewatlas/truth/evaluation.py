@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
 from viewatlas.learning.learner import Learner
-from viewatlas.sim.events import ViewSensed
-from viewatlas.sim.pose import Pose, wrap_angle
+from viewatlas.world.events import ViewSensed
+from viewatlas.world.pose import Pose, wrap_angle
 
 
 @dataclass(frozen=True)

@@ -3,11 +3,11 @@
 The paper's Fig. 1b is the robot's colour view of the same scene whose 1D range image is
 Fig. 1c. Here that view is ray cast with open3d's ``RaycastingScene`` (not its
 ``OffscreenRenderer``, which needs Vulkan): the world extruded into 3D
-(:class:`viewatlas.sim.scene.WorldScene`, vertical quads from ``z = 0`` to the wall height) is
+(:class:`viewatlas.world.scene.WorldScene`, vertical quads from ``z = 0`` to the wall height) is
 seen from the robot's pose at ``camera_height``, looking along the heading, with one ray per
 pixel from ``RaycastingScene.create_rays_pinhole`` and one ``cast_rays`` call.
 
-* each obstacle has its own colour (:func:`viewatlas.sim.drawing.obstacle_colours`, the colours
+* each obstacle has its own colour (:func:`viewatlas.world.colours.obstacle_colours`, the colours
   of the supervisor's view), the four outer walls one colour;
 * a ray that hits nothing is floor when it points down (the plane ``z = 0``, hit analytically,
   so the floor shows up to the walls) and sky otherwise;
@@ -26,15 +26,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
-from viewatlas.sim.drawing import obstacle_colours
-from viewatlas.sim.pose import Pose
-from viewatlas.sim.scene import WorldScene
+from viewatlas.world.colours import obstacle_colours
+from viewatlas.world.pose import Pose
+from viewatlas.world.scene import WorldScene
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 RGB = tuple[int, int, int]
 """A colour as 0-255 red, green, blue."""
@@ -117,6 +120,8 @@ def segment_colours(scene: WorldScene, wall: RGB) -> NDArray[np.float32]:
 
 def _tensor(x: float, y: float, z: float) -> o3d.core.Tensor:
     """A float32 open3d vector."""
+    import open3d as o3d
+
     return o3d.core.Tensor.from_numpy(np.array([x, y, z], dtype=np.float32))
 
 
@@ -140,6 +145,8 @@ def render(
     Raises:
         ValueError: pixel noise is asked for without a generator.
     """
+    import open3d as o3d
+
     k = int(options.supersample)
     width = options.width * k
     height = options.height * k

@@ -9,16 +9,18 @@ nearest edge, which the simulator uses for collisions.
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
-from viewatlas.sim.world import World
+from viewatlas.world.world import World
 
 
 class WorldScene:
     """An open3d ``RaycastingScene`` holding the extruded walls and obstacles of a world."""
 
     def __init__(self, world: World) -> None:
+        import open3d as o3d  # here, not at import: building a plugin host casts no ray
+
+        self._tensor = o3d.core.Tensor.from_numpy
         self.world = world
         self.z = 0.5 * world.wall_height
         seg = world.segments()
@@ -54,7 +56,7 @@ class WorldScene:
         rays[:, 2] = self.z
         rays[:, 3:5] = directions
         rays[:, 5] = 0.0
-        hits = self.scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
+        hits = self.scene.cast_rays(self._tensor(rays))
         return np.asarray(hits["t_hit"].numpy(), dtype=np.float64)
 
     def clearance(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -63,5 +65,5 @@ class WorldScene:
         q = np.empty((n, 3), dtype=np.float32)
         q[:, 0:2] = points
         q[:, 2] = self.z
-        distance = self.scene.compute_distance(o3d.core.Tensor.from_numpy(q))
+        distance = self.scene.compute_distance(self._tensor(q))
         return np.asarray(distance.numpy(), dtype=np.float64)

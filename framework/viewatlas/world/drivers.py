@@ -21,13 +21,13 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from viewatlas.config import DEFAULT_SOURCE, SET_SOURCE, Config
-from viewatlas.contracts import Command, CommandLimits
-from viewatlas.errors import CommandError, ConfigError
-from viewatlas.seeding import rng_for
-from viewatlas.sim.pose import Pose, wrap_angle
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import Route, World
+from viewatlas.core.config import DEFAULT_SOURCE, SET_SOURCE, Config
+from viewatlas.core.contracts import Command, CommandLimits
+from viewatlas.core.errors import CommandError, ConfigError
+from viewatlas.core.seeding import rng_for
+from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import Route, World
 
 DEFAULT_RANDOM_STEPS = 5000
 """Commands the random driver runs when the configuration's ``driver.steps`` is 0."""

@@ -1,9 +1,8 @@
 """Payloads and contracts shared by the simulator side and the learning side.
 
 Nothing here knows a pose or a world coordinate: this module is on the learning side of the
-coordinate firewall (an import contract in ``make test`` forbids it to import
-:mod:`viewatlas.sim`). The sensor and observer contracts, which do see poses, live in
-:mod:`viewatlas.sim.contracts`.
+coordinate firewall (:mod:`viewatlas.core` is the lowest layer: it imports no other). The
+sensor and observer contracts, which do see poses, live in :mod:`viewatlas.world.protocols`.
 
 Angles are radians inside the library and degrees in files and on the command line. Bearings
 count counter-clockwise from the robot's heading; the robot frame has x ahead, y to the left.
@@ -19,7 +18,7 @@ from typing import Any, Literal, Protocol, overload, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.errors import CommandError
+from viewatlas.core.errors import CommandError
 
 NoReturn = Literal["inf", "max_range"]
 """How a sensor reports a beam that hit nothing within its range: ``inf`` or ``max_range``."""
@@ -65,7 +64,8 @@ class CommandLimits:
         return abs(command.turn) < self.max_turn and 0.0 <= command.move < self.max_move
 
     def check(self, command: Command) -> None:
-        """Raise :class:`~viewatlas.errors.CommandError` if ``command`` is outside the limits."""
+        """Raise :class:`~viewatlas.core.errors.CommandError` if ``command`` is outside the
+        limits."""
         if not (math.isfinite(command.turn) and math.isfinite(command.move)):
             raise CommandError(f"command {command} is not finite.")
         if not self.contains(command):
@@ -159,7 +159,7 @@ class ViewBatch:
 
 # --------------------------------------------------------------------------------------------
 # Learning-side component contracts. The simulator-side ones (sensor, observer) are in
-# viewatlas.sim.contracts.
+# viewatlas.world.protocols.
 
 
 STEP_UP = "U"

@@ -13,15 +13,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.config import Config, config_over_defaults
-from viewatlas.contracts import CommandLimits
-from viewatlas.errors import ConfigError, UserError
+from viewatlas.core.config import Config, config_over_defaults
+from viewatlas.core.contracts import CommandLimits
+from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.model import Model, ModelError
-from viewatlas.sim.drivers import make_driver
-from viewatlas.sim.scene import WorldScene
-from viewatlas.sim.simulator import Simulator
-from viewatlas.sim.world import World, load_world
+from viewatlas.world.drivers import make_driver
+from viewatlas.world.scene import WorldScene
+from viewatlas.world.simulator import Simulator
+from viewatlas.world.world import World, load_world
 
 
 def model_config(model: Model) -> Config:

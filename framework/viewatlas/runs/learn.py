@@ -21,9 +21,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from viewatlas.atomic import write_json
-from viewatlas.config import Config, config_over_defaults
-from viewatlas.contracts import (
+from viewatlas.core.atomic import write_json
+from viewatlas.core.config import Config, config_over_defaults
+from viewatlas.core.contracts import (
     CommandLimits,
     ComponentContext,
     HeavyChangeTest,
@@ -33,19 +33,19 @@ from viewatlas.contracts import (
     MemoryContext,
     ViewEncoder,
 )
-from viewatlas.errors import ConfigError
+from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runinfo import describe_plugins, resolved_config, write_run_info
-from viewatlas.seeding import rng_for
-from viewatlas.sim.drivers import Driver, LoopDriver, RandomDriver, make_driver
-from viewatlas.sim.evaluation import GroundTruth, Thresholds
-from viewatlas.sim.session import Session
-from viewatlas.sim.training import collect_pairs, memory_error
-from viewatlas.sim.world import load_world
+from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
+from viewatlas.core.seeding import rng_for
+from viewatlas.world.drivers import Driver, LoopDriver, RandomDriver, make_driver
+from viewatlas.truth.evaluation import GroundTruth, Thresholds
+from viewatlas.runs.session import Session
+from viewatlas.runs.training import collect_pairs, memory_error
+from viewatlas.world.world import load_world
 
 LOCALISATION_STEPS = 1000
 """Steps of the frozen localisation drive for drivers without laps."""

@@ -21,24 +21,24 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.atomic import write_json
-from viewatlas.config import load_config
-from viewatlas.contracts import Command, LoopFilterContext
-from viewatlas.errors import ConfigError, UserError
+from viewatlas.core.atomic import write_json
+from viewatlas.core.config import load_config
+from viewatlas.core.contracts import Command, LoopFilterContext
+from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GTModel, gt_model
 from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
-from viewatlas.runinfo import write_run_info
-from viewatlas.seeding import rng_for
-from viewatlas.sim.drawing import routes_figure, save_figure
-from viewatlas.sim.evaluation import Thresholds
-from viewatlas.sim.geodesic import FreeSpace
-from viewatlas.sim.learn_run import build_components
-from viewatlas.sim.pose import Pose, wrap_angle
-from viewatlas.sim.session import Session
-from viewatlas.sim.supervisor import model_config, model_world, require_simulated, rv_poses
+from viewatlas.runs.runinfo import write_run_info
+from viewatlas.core.seeding import rng_for
+from viewatlas.drawing import routes_figure, save_figure
+from viewatlas.truth.evaluation import Thresholds
+from viewatlas.truth.geodesic import FreeSpace
+from viewatlas.runs.learn import build_components
+from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.runs.session import Session
+from viewatlas.truth.supervisor import model_config, model_world, require_simulated, rv_poses
 
 BUDGET_FACTOR = 3
 """A trial may take this many times the command count of the route from its start RV."""
