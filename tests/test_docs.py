@@ -11,7 +11,7 @@ import pytest
 
 from viewatlas.cli import build_parser
 from viewatlas.core.config import default_text, load_config
-from viewatlas.core.registry import SLOTS
+from viewatlas.core.slots import SLOT_SPECS, SLOTS
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import resolved_config
 
@@ -165,3 +165,21 @@ def test_the_architecture_page_lists_every_layer_of_the_import_contract() -> Non
                 else f"`{name}/`"
             )
             assert folder in page, f"docs/architecture.md does not show the layer {folder}"
+
+
+def test_the_plugin_guide_lists_every_slot_as_declared() -> None:
+    rows = re.findall(
+        r"^\| `(\w+)` \| `(viewatlas_register_\w+)` \| `([\w.]+)` \| (one name|an ordered list)",
+        (ROOT / "docs" / "plugins.md").read_text(),
+        flags=re.M,
+    )
+    declared = [
+        (
+            s.name,
+            s.hook,
+            s.protocol_ref.replace(":", "."),
+            "an ordered list" if s.many else "one name",
+        )
+        for s in SLOT_SPECS
+    ]
+    assert rows == declared

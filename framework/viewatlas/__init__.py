@@ -8,8 +8,8 @@ The folders are the layers, each importing only those below it (an import-linter
 ``layers`` contract in ``make test`` keeps it so; ``docs/architecture.md`` tells the story):
 
 - :mod:`viewatlas.cli`: the command line;
-- :mod:`viewatlas.runs` (the learn, replay and navigate jobs) and :mod:`viewatlas.testing` (the
-  conformance kit for plugin authors);
+- :mod:`viewatlas.testing`: the conformance kit for plugin authors;
+- :mod:`viewatlas.runs`: the learn, replay and navigate jobs;
 - :mod:`viewatlas.host`: the pluggy host that builds every slot from the configuration;
 - :mod:`viewatlas.truth`: what only the evaluation may know: ground truth, the supervisor's
   oracle, reference trajectories, the geodesic distance;

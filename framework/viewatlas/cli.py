@@ -237,15 +237,18 @@ def _cmd_check_plugin(args: argparse.Namespace, out: TextIO) -> int:
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.core.config import load_config
-    from viewatlas.core.registry import MULTI_SLOTS, SLOTS
+    from viewatlas.core.slots import SLOT_SPECS
     from viewatlas.host import PluginHost
 
     config = load_config(args.config, args.overrides)
     host = PluginHost()
-    for slot in SLOTS:
+    for spec in SLOT_SPECS:
+        slot = spec.name
         selected = config.selected(slot)
-        kind = "ordered list" if slot in MULTI_SLOTS else "one"
-        out.write(f"{slot} ({kind}; selected: {', '.join(selected) or 'none'})\n")
+        kind = "ordered list" if spec.many else "one"
+        out.write(f"{slot} ({kind}; selected: {', '.join(selected) or 'none'}): {spec.summary}\n")
+        protocol, context = spec.protocol_ref, spec.context_ref
+        out.write(f"    contract {protocol}; a factory gets (options, {context})\n")
         registry = host.registry(slot)
         if not len(registry):
             out.write("    (no implementation registered)\n")

@@ -21,22 +21,15 @@ from typing import Any
 import pluggy
 from rapidfuzz import process
 
-from viewatlas.core import contracts, hookspecs
+from viewatlas.core import hookspecs
 from viewatlas.core.config import build_options
 from viewatlas.core.errors import PluginError, UserError
-from viewatlas.core.registry import SLOTS, Implementation, Provenance, Registry
-from viewatlas.world import protocols
+from viewatlas.core.registry import Implementation, Provenance, Registry
+from viewatlas.core.slots import SLOT_SPECS, SLOTS
 
-PROTOCOLS: dict[str, type] = {
-    "sensor": protocols.Sensor,
-    "view_encoder": contracts.ViewEncoder,
-    "heavy_change": contracts.HeavyChangeTest,
-    "inverse_memory": contracts.InverseMemory,
-    "loop_filters": contracts.LoopFilter,
-    "observers": protocols.Observer,
-    "replay": protocols.ReplaySource,
-}
-"""The Protocol every component of a slot must satisfy."""
+PROTOCOLS: dict[str, type] = {spec.name: spec.protocol() for spec in SLOT_SPECS}
+"""The Protocol every component of a slot must satisfy (from
+:data:`viewatlas.core.slots.SLOT_SPECS`)."""
 
 
 @dataclass(frozen=True)

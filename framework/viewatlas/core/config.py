@@ -22,7 +22,7 @@ from typing import Any
 import tomli_w
 
 from viewatlas.core.errors import ConfigError
-from viewatlas.core.registry import MULTI_SLOTS, SLOTS
+from viewatlas.core.slots import MULTI_SLOTS, SLOTS
 
 DEFAULT_SOURCE = "the embedded default config"
 ANCHOR_TABLE = "anchor"

@@ -320,29 +320,22 @@ class CommandPair:
 
 
 @dataclass(frozen=True, slots=True)
-class MemoryContext:
-    """What an inverse-memory factory gets besides its options.
-
-    Attributes:
-        limits: the command limits (a command is reachable only inside them).
-        rng: the memory's own seeded random generator.
-    """
-
-    limits: CommandLimits
-    rng: np.random.Generator
-
-
-@dataclass(frozen=True, slots=True)
 class ComponentContext:
-    """What a view-encoder or heavy-change factory gets besides its options.
+    """What a view-encoder, heavy-change or inverse-memory factory gets besides its options.
 
     Attributes:
-        limits: the command limits (for motion-aware tolerances).
+        limits: the command limits (for motion-aware tolerances; a memory reaches a view only
+            by a command inside them).
         rng: the component's own seeded random generator.
     """
 
     limits: CommandLimits
     rng: np.random.Generator
+
+
+MemoryContext = ComponentContext
+"""The context of an inverse memory: the same :class:`ComponentContext` as the other
+learning-side components (the name stays for plugins written against it)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -29,6 +29,8 @@ from typing import TYPE_CHECKING
 
 import pluggy
 
+from viewatlas.core.slots import SLOT_SPECS
+
 if TYPE_CHECKING:
     from viewatlas.core.registry import Registry
 
@@ -135,13 +137,5 @@ def viewatlas_register_replay(registry: Registry) -> None:
     """
 
 
-REGISTRATION_HOOKS: dict[str, str] = {
-    "sensor": "viewatlas_register_sensor",
-    "view_encoder": "viewatlas_register_view_encoder",
-    "heavy_change": "viewatlas_register_heavy_change",
-    "inverse_memory": "viewatlas_register_inverse_memory",
-    "loop_filters": "viewatlas_register_loop_filters",
-    "observers": "viewatlas_register_observers",
-    "replay": "viewatlas_register_replay",
-}
-"""The registration hook of each slot."""
+REGISTRATION_HOOKS: dict[str, str] = {spec.name: spec.hook for spec in SLOT_SPECS}
+"""The registration hook of each slot (from :data:`viewatlas.core.slots.SLOT_SPECS`)."""

@@ -16,20 +16,6 @@ from rapidfuzz import process
 
 from viewatlas.core.errors import PluginError
 
-SLOTS: tuple[str, ...] = (
-    "sensor",
-    "view_encoder",
-    "heavy_change",
-    "inverse_memory",
-    "loop_filters",
-    "observers",
-    "replay",
-)
-"""Every component slot, in the order of a step's data flow."""
-
-MULTI_SLOTS: frozenset[str] = frozenset({"loop_filters", "observers"})
-"""Slots whose configuration names an ordered list of implementations, not one."""
-
 
 @dataclass(frozen=True)
 class Provenance:

@@ -30,7 +30,6 @@ from viewatlas.core.contracts import (
     InverseMemory,
     LoopFilter,
     LoopFilterContext,
-    MemoryContext,
     ViewEncoder,
 )
 from viewatlas.core.errors import ConfigError
@@ -94,11 +93,7 @@ def build_components(
             raise ConfigError(f"no {slot} is selected: set {slot}.use to an implementation.")
         name = chosen[0]
         names[slot] = [name]
-        context: Any
-        if slot == "inverse_memory":
-            context = MemoryContext(limits, rng_for(seed, slot, name))
-        else:
-            context = ComponentContext(limits, rng_for(seed, slot, name))
+        context = ComponentContext(limits, rng_for(seed, slot, name))
         return host.build(slot, name, config.plugin_table(slot, name), context)
 
     encoder = one("view_encoder")

@@ -29,7 +29,8 @@ from rapidfuzz import process
 
 from viewatlas.core import hookspecs
 from viewatlas.core.errors import PluginError, ViewatlasError
-from viewatlas.core.registry import SLOTS, Implementation, Provenance, Registry
+from viewatlas.core.registry import Implementation, Provenance, Registry
+from viewatlas.core.slots import SLOT_SPECS, SLOTS
 
 if TYPE_CHECKING:
     from viewatlas.world.world import World
@@ -345,24 +346,10 @@ class SlotCheck:
 SLOT_CHECKS: dict[str, list[SlotCheck]] = {slot: [] for slot in SLOTS}
 """The checks of each slot, in the order they run. Filled by :func:`slot_check`."""
 
-SLOT_CHECK_MODULES: dict[str, str] = {
-    "sensor": "viewatlas.testing.sensor_checks",
-    "view_encoder": "viewatlas.testing.encoder_checks",
-}
+SLOT_CHECK_MODULES: dict[str, str] = {spec.name: spec.checks for spec in SLOT_SPECS}
 """The module holding each slot's checks; it is imported the first time they are needed."""
-SLOT_CHECK_MODULES["loop_filters"] = "viewatlas.testing.filter_checks"
-SLOT_CHECK_MODULES["inverse_memory"] = "viewatlas.testing.memory_checks"
-SLOT_CHECK_MODULES["heavy_change"] = "viewatlas.testing.heavy_change_checks"
-SLOT_CHECK_MODULES["replay"] = "viewatlas.testing.replay_checks"
 
-KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {
-    "sensor": frozenset({"pose", "batch", "deterministic"}),
-    "view_encoder": frozenset({"deterministic"}),
-    "heavy_change": frozenset({"symmetric"}),
-    "inverse_memory": frozenset({"deterministic"}),
-    "loop_filters": frozenset({"needs-compass", "heading-filter", "needs-oracle"}),
-    "replay": frozenset({"sample"}),
-}
+KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {s.name: s.capabilities for s in SLOT_SPECS}
 """The capabilities the kit reads, per slot: a declared one close to these is likely a typo."""
 
 _R = TypeVar("_R", bound=SlotRunner)

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, TextIO
 
 from viewatlas.core.errors import PluginError
-from viewatlas.core.registry import SLOTS, Implementation, unknown_name_message
+from viewatlas.core.registry import Implementation, unknown_name_message
+from viewatlas.core.slots import SLOTS
 from viewatlas.testing.checks import (
     PLUGIN_CHECKS,
     ConformanceError,
