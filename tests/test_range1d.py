@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from viewatlas.core.errors import ConfigError
+from viewatlas.core.geometry import wrap_angle
 from viewatlas.host import PluginHost
 from viewatlas.world.compass import Compass
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import Sensor, SensorContext
 from viewatlas.world.scene import WorldScene
 from viewatlas.world.world import World

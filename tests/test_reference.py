@@ -17,11 +17,11 @@ from psygnal import Signal
 
 from viewatlas.cli import main
 from viewatlas.core.errors import LogError
+from viewatlas.core.geometry import between
 from viewatlas.host import PluginHost
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
 from viewatlas.runs.replay import ReplayTruth
 from viewatlas.truth.reference import read_reference
-from viewatlas.world.pose import between
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import sample_drive
 from viewatlas_plugins.rosbag import RosBag

@@ -15,11 +15,11 @@ import pytest
 from viewatlas.cli import main
 from viewatlas.core.contracts import Command
 from viewatlas.core.errors import LogError
+from viewatlas.core.geometry import between, compose
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import gt_model
 from viewatlas.learning.model import load_model
 from viewatlas.runs.replay import command_of, log_limits
-from viewatlas.world.pose import between, compose
 from viewatlas.world.protocols import ReplayContext, Scan
 
 INTEL = Path(__file__).parent / "data" / "intel-corrected.log.gz"

@@ -26,8 +26,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.geometry import between, compose, wrap_angle
 from viewatlas.host import PluginHost
-from viewatlas.world.pose import between, compose, wrap_angle
 from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
 from viewatlas_plugins.rosbag import LASER_SCAN, ODOMETRY, POSE_STAMPED, RosBag
 

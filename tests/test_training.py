@@ -20,6 +20,7 @@ from viewatlas.core.contracts import (
     Reachability,
     ViewEncoder,
 )
+from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
 from viewatlas.runs.session import Session
@@ -29,7 +30,7 @@ from viewatlas.runs.training import (
     draw_motions,
     memory_error,
 )
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.pose import Pose
 from viewatlas.world.simulator import Simulator
 from viewatlas.world.world import World
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions

@@ -33,6 +33,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import Code, Command
+from viewatlas.core.geometry import wrap_angle
 
 COARSE_ITERATIONS = 4
 """ICP iterations every start of the grid gets before the best one is refined."""
@@ -296,7 +297,7 @@ def align(
     theta, tx, ty, count, sumsq = _align(
         a, b, starts, COARSE_ITERATIONS, iterations, tolerance, range_fraction
     )
-    theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+    theta = wrap_angle(theta)
     masks = explained(a, b, float(theta), float(tx), float(ty), tolerance, range_fraction, fov)
     (in_a, seen_a), (in_b, seen_b) = masks
     return Alignment(

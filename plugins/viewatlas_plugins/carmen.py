@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import View
 from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
 from viewatlas.world.log_checks import (
@@ -58,7 +59,7 @@ from viewatlas.world.log_checks import (
     round_candidate,
     weigh_bearings,
 )
-from viewatlas.world.pose import Pose, between
+from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, Scan
 
 FlaserConvention = Literal["auto", "half-open", "both-ends"]

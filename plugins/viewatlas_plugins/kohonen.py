@@ -66,6 +66,7 @@ from viewatlas.core.contracts import (
     Reachability,
 )
 from viewatlas.core.errors import ConfigError, UserError
+from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
 
@@ -724,7 +725,7 @@ def _shift(a: _Objects, b: _Objects, ia: NDArray[np.intp], ib: NDArray[np.intp])
     """The observed shift ``[db, dr]`` of each matched object, from ``a`` to ``b``."""
     shift: FloatArray = b.pos.take(ib, axis=0) - a.pos.take(ia, axis=0)
     if a.wrap:
-        shift[:, 0] = _wrap(shift[:, 0])
+        shift[:, 0] = wrap_angle(shift[:, 0])
     return shift
 
 
@@ -848,11 +849,6 @@ def _boxed(
 _ONES = np.ones(4096)
 
 
-def _wrap(angle: FloatArray) -> FloatArray:
-    wrapped: FloatArray = (angle + math.pi) % (2.0 * math.pi) - math.pi
-    return wrapped
-
-
 _ROWS = np.arange(4096)
 
 
@@ -867,7 +863,7 @@ def _mutual_nearest(
     """
     db = b.kb - expected[:, 0:1]
     if a.wrap:
-        db = _wrap(db)
+        db = wrap_angle(db)
     db *= gate[0]
     np.square(db, out=db)
     dr = b.kr - expected[:, 1:2]

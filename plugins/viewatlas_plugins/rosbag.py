@@ -49,9 +49,10 @@ from rosbags.typesys.store import Typestore
 from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import View
 from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
-from viewatlas.world.pose import Pose, between
+from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import no_returns, sample_drive
 

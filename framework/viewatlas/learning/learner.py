@@ -41,6 +41,7 @@ from viewatlas.core.contracts import (
     View,
     ViewEncoder,
 )
+from viewatlas.core.geometry import Motion, compose, wrap_angle
 from viewatlas.learning.atlas import Atlas, Link
 from viewatlas.learning.events import (
     ClosureTested,
@@ -153,10 +154,10 @@ class LearnerOptions:
             )
 
 
-def _compose(x: float, y: float, heading: float, command: Command) -> tuple[float, float, float]:
+def _after(motion: Motion, command: Command) -> Motion:
     """A motion ``(x, y, heading)`` followed by a command (turn, then move ahead)."""
-    heading += command.turn
-    return x + command.move * math.cos(heading), y + command.move * math.sin(heading), heading
+    turn, move = command.turn, command.move
+    return compose(motion, (move * math.cos(turn), move * math.sin(turn), turn))
 
 
 def _seen(answer: Reachability) -> tuple[float, float, float]:
@@ -202,7 +203,7 @@ class PendingClosure:
 
     def after(self, command: Command) -> None:
         """Compose the prediction with an executed command."""
-        self.x, self.y, self.heading = _compose(self.x, self.y, self.heading, command)
+        self.x, self.y, self.heading = _after((self.x, self.y, self.heading), command)
         self.travel += abs(command.move)
         self.silent += abs(command.move)
 
@@ -498,7 +499,7 @@ class Learner:
             # where the old visit went from the anchor, by the edge's recorded commands
             ux = uy = uh = 0.0
             for turn, move in graph.edges[pending.view, u]["commands"]:
-                ux, uy, uh = _compose(ux, uy, uh, Command(turn, move))
+                ux, uy, uh = _after((ux, uy, uh), Command(turn, move))
             c, s = math.cos(uh), math.sin(uh)
             dx, dy = pending.x - ux, pending.y - uy
             tries.append((u, (c * dx + s * dy, -s * dx + c * dy, pending.heading - uh)))
@@ -508,7 +509,7 @@ class Learner:
             if not answer.reachable or answer.command is None:
                 continue
             sx, sy, sh = _seen(answer)
-            turn = abs((sh - ph + math.pi) % (2.0 * math.pi) - math.pi)
+            turn = abs(wrap_angle(sh - ph))
             if (
                 math.hypot(sx - px, sy - py) <= o.confirm_tolerance * limits.max_move
                 and turn <= o.confirm_tolerance * limits.max_turn

@@ -36,7 +36,8 @@ from viewatlas.drawing import routes_figure, save_figure
 from viewatlas.truth.evaluation import Thresholds
 from viewatlas.truth.geodesic import FreeSpace
 from viewatlas.runs.learn import build_components
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.core.geometry import angle_between, wrap_angle
+from viewatlas.world.pose import Pose
 from viewatlas.runs.session import Session
 from viewatlas.truth.supervisor import model_config, model_world, require_simulated, rv_poses
 
@@ -186,7 +187,7 @@ class NavigationRun:
     def _at_goal(self, pose: Pose, goal: frozenset[int]) -> tuple[bool, float, float]:
         g = self.poses[sorted(goal)]
         d = np.hypot(g[:, 0] - pose.x, g[:, 1] - pose.y)
-        dh = np.abs((g[:, 2] - pose.heading + np.pi) % (2 * np.pi) - np.pi)
+        dh = angle_between(g[:, 2], pose.heading)
         ok = (d <= self.thresholds.distance) & (dh <= self.thresholds.heading)
         best = int(np.argmin(d / self.thresholds.distance + dh / self.thresholds.heading))
         return bool(ok.any()), float(d[best]), math.degrees(float(dh[best]))

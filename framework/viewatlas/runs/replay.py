@@ -54,7 +54,7 @@ from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajector
 from viewatlas.truth.evaluation import EventJudge
 from viewatlas.runs.learn import build_components
 from viewatlas.world.log_checks import beam_evidence_of, inspect_scans, print_warnings
-from viewatlas.world.pose import compose
+from viewatlas.core.geometry import compose, same_place
 from viewatlas.truth.reference import read_reference
 from viewatlas.runs.training import memory_error
 
@@ -124,10 +124,7 @@ class ReplayTruth(EventJudge):
 
     def _near(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Whether each pose of ``a`` is the same place as each of ``b`` (an ``a x b`` mask)."""
-        d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
-        dh = np.abs((a[:, None, 2] - b[None, :, 2] + np.pi) % (2 * np.pi) - np.pi)
-        result: NDArray[np.bool_] = (d <= self.distance) & (dh <= self.heading)
-        return result
+        return same_place(a, b, self.distance, self.heading)
 
     def _revisits(self) -> NDArray[np.bool_]:
         """Per scan: whether a scan at least ``revisit_gap`` earlier shows the same place."""

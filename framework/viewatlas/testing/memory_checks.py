@@ -43,6 +43,7 @@ from viewatlas.core.contracts import (
     Reachability,
 )
 from viewatlas.core.errors import PluginError
+from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
@@ -158,7 +159,7 @@ class LandmarkField:
         view (inside the field of view and range), in scan order."""
         d = points - np.array([x, y])
         ranges = np.hypot(d[:, 0], d[:, 1])
-        bearings = _wrap(np.arctan2(d[:, 1], d[:, 0]) - heading)
+        bearings = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - heading)
         seen = (np.abs(bearings) <= 0.5 * self.fov) & (ranges <= self.max_range) & (ranges > 0)
         order = np.flatnonzero(seen)[np.argsort(bearings[seen], kind="stable")]
         return bearings, ranges, order
@@ -232,11 +233,6 @@ def exact_pairs(
             h1 += sign[1] * math.radians(heading_offset_deg)
         pairs.append(CommandPair(before, command, field.code(x1, y1, h1, columns)))
     return pairs
-
-
-def _wrap(angle: NDArray[np.float64]) -> NDArray[np.float64]:
-    wrapped: NDArray[np.float64] = (angle + math.pi) % (2.0 * math.pi) - math.pi
-    return wrapped
 
 
 # -- the kit's pairs ---------------------------------------------------------------------------

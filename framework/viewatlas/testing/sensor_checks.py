@@ -19,12 +19,12 @@ import weakref
 from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any, get_args
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import NoReturn, View, ViewBatch
 from viewatlas.core.errors import PluginError
+from viewatlas.core.geometry import polygon_contains
 from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
@@ -108,8 +108,7 @@ def _spread_poses(world: World, count: int) -> NDArray[np.float64]:
     points = np.column_stack([gx.ravel(), gy.ravel()])
     free = world_scene(world).clearance(points) >= margin
     for polygon in world.obstacles:
-        contour = np.asarray(polygon, dtype=np.float32)
-        free &= [cv2.pointPolygonTest(contour, (float(x), float(y)), False) < 0 for x, y in points]
+        free &= ~polygon_contains(polygon, points)
     points = points[free]
     start = world.robot.start
     chosen = [np.array([start.x, start.y])]

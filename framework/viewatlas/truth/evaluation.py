@@ -17,10 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from viewatlas.core.geometry import angle_between, same_place, wrap_angle
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged, ViewAdded
 from viewatlas.learning.learner import Learner
 from viewatlas.world.events import ViewSensed
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.pose import Pose
 
 
 @dataclass(frozen=True)
@@ -140,10 +141,10 @@ class GroundTruth(EventJudge):
     def sets_meet(self, a: list[int], b: list[int]) -> bool:
         if not a or not b:
             return False
-        pa, pb = self._array(a), self._array(b)
-        d = np.hypot(pa[:, None, 0] - pb[None, :, 0], pa[:, None, 1] - pb[None, :, 1])
-        dh = np.abs((pa[:, None, 2] - pb[None, :, 2] + np.pi) % (2 * np.pi) - np.pi)
-        return bool(np.any((d <= self.thresholds.distance) & (dh <= self.thresholds.heading)))
+        near = same_place(
+            self._array(a), self._array(b), self.thresholds.distance, self.thresholds.heading
+        )
+        return bool(near.any())
 
     def spreads(self, learner: Learner) -> tuple[list[float], list[float]]:
         """Per active neighbourhood: the largest distance between two of its RVs' true
@@ -154,7 +155,7 @@ class GroundTruth(EventJudge):
             d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
             distances.append(float(d.max()) / self.size)
             h = p[:, 2]
-            dh = np.abs((h[:, None] - h[None, :] + np.pi) % (2 * np.pi) - np.pi)
+            dh = angle_between(h[:, None], h[None, :])
             headings.append(math.degrees(float(dh.max())))
         return distances, headings
 

@@ -7,6 +7,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from viewatlas.core.geometry import wrap_angle
+
 
 class Compass:
     """Reads the heading with Gaussian noise of ``noise_deg`` degrees (standard deviation).
@@ -24,12 +26,11 @@ class Compass:
     def read(self, heading: float) -> float:
         """One reading of ``heading`` (radians)."""
         noisy = heading + (self.rng.normal(0.0, self.noise) if self.noise > 0 else 0.0)
-        return (noisy + math.pi) % (2.0 * math.pi) - math.pi
+        return float(wrap_angle(noisy))
 
     def read_many(self, headings: NDArray[np.float64]) -> NDArray[np.float64]:
         """One reading per heading, in one call."""
         noisy = np.asarray(headings, dtype=np.float64)
         if self.noise > 0:
             noisy = noisy + self.rng.normal(0.0, self.noise, size=noisy.shape)
-        wrapped: NDArray[np.float64] = (noisy + math.pi) % (2.0 * math.pi) - math.pi
-        return wrapped
+        return wrap_angle(noisy)

@@ -24,8 +24,9 @@ import numpy as np
 from viewatlas.core.config import DEFAULT_SOURCE, SET_SOURCE, Config
 from viewatlas.core.contracts import Command, CommandLimits
 from viewatlas.core.errors import CommandError, ConfigError
+from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.seeding import rng_for
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.pose import Pose
 from viewatlas.world.simulator import Simulator
 from viewatlas.world.world import Route, World
 

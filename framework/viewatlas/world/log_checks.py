@@ -35,7 +35,7 @@ from typing import Any, Literal, TextIO
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.world.pose import compose
+from viewatlas.core.geometry import compose
 from viewatlas.world.protocols import Scan
 
 ODOMETRY_ZERO_SHARE = 0.5

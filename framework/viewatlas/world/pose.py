@@ -1,4 +1,5 @@
-"""The robot's true pose: simulator-side only."""
+"""The robot's true pose: pose-side only. Its geometry (wrapping, SE(2) composition, the
+same-place test) is :mod:`viewatlas.core.geometry`."""
 
 from __future__ import annotations
 
@@ -8,27 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-
-def wrap_angle(angle: float) -> float:
-    """``angle`` wrapped into [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def compose(
-    a: tuple[float, float, float], b: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    """The SE(2) pose ``a o b``: ``b`` expressed in ``a``'s frame, taken to the world."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
-
-
-def between(
-    a: tuple[float, float, float], b: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    """The SE(2) increment ``inverse(a) o b``: pose ``b`` in ``a``'s frame."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    dx, dy = b[0] - a[0], b[1] - a[1]
-    return (c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2]))
+from viewatlas.core.geometry import wrap_angle
 
 
 @dataclass(frozen=True, slots=True)

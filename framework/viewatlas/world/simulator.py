@@ -24,8 +24,9 @@ from psygnal import Signal
 
 from viewatlas.core.contracts import Command, CommandLimits
 from viewatlas.core.errors import WorldError
+from viewatlas.core.geometry import polygon_distance, wrap_angle
 from viewatlas.world.events import StepDone
-from viewatlas.world.pose import Pose, wrap_angle
+from viewatlas.world.pose import Pose
 from viewatlas.world.scene import WorldScene
 from viewatlas.world.world import World
 
@@ -241,7 +242,7 @@ class Simulator:
         dist2 = (wx - lam * dx) ** 2 + (wy - lam * dy) ** 2
         if float(dist2.min()) < self.radius * self.radius:
             return True
-        return any(_inside_polygon(x, y, polygon) for polygon in self.world.obstacles)
+        return any(polygon_distance(polygon, (x, y)) > 0.0 for polygon in self.world.obstacles)
 
 
 def _normalised(pose: Pose) -> Pose:
@@ -263,15 +264,3 @@ def _ray_circle(
     ok = (disc >= 0.0) & (c >= 0.0) & (b < 0.0)
     root = np.sqrt(np.where(ok, disc, 0.0))
     return np.where(ok, -b - root, np.inf)
-
-
-def _inside_polygon(x: float, y: float, polygon: NDArray[np.float64]) -> bool:
-    """Crossing-number test of the point ``(x, y)`` against a simple polygon."""
-    xs = polygon[:, 0]
-    ys = polygon[:, 1]
-    xn = np.roll(xs, -1)
-    yn = np.roll(ys, -1)
-    straddles = (ys > y) != (yn > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = xs + (y - ys) * (xn - xs) / (yn - ys)
-    return bool(np.count_nonzero(straddles & (x < x_cross)) % 2 == 1)

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.errors import WorldError
+from viewatlas.core.geometry import polygon_distance, signed_area
 from viewatlas.world.pose import Pose
 
 
@@ -392,7 +393,7 @@ def obstacles_from_image(
         )
         outline = _simple_outline(np.column_stack([xs, ys]), eps, scale)
         polygon = np.clip(outline, 0.0, size)
-        if _signed_area(polygon) < 0.0:
+        if signed_area(polygon) < 0.0:
             polygon = polygon[::-1]
         polygons.append(_read_only(np.ascontiguousarray(polygon)))
     return polygons
@@ -672,8 +673,7 @@ def _check_point(
             f"robot.radius {radius:g}."
         )
     for name, polygon in zip(names, world.obstacles, strict=True):
-        contour = polygon.astype(np.float32).reshape(-1, 1, 2)
-        signed = cv2.pointPolygonTest(contour, (float(x), float(y)), True)
+        signed = polygon_distance(polygon, (x, y))
         if signed >= 0.0:
             raise WorldError(f"{label}: {field} ({x:g}, {y:g}) is inside {name}.")
         if -signed < radius:
@@ -767,12 +767,6 @@ def _cross(
         a[..., 1] - o[..., 1]
     ) * (b[..., 0] - o[..., 0])
     return result
-
-
-def _signed_area(polygon: NDArray[np.float64]) -> float:
-    """The shoelace area: positive for a counter-clockwise polygon."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def _crossing_edges(polygon: NDArray[np.float64]) -> tuple[int, int] | None:

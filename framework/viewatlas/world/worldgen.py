@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from viewatlas.core.atomic import write_text
 from viewatlas.core.errors import WorldError
+from viewatlas.core.geometry import angle_between, polygon_contains, signed_area
 from viewatlas.world.pose import Pose
 from viewatlas.world.world import (
     Robot,
@@ -128,9 +129,7 @@ def _loop_points(rng: np.random.Generator, size: float) -> NDArray[np.float64]:
         points = np.asarray(np.round(np.column_stack([x, y]), DIGITS), dtype=np.float64)
         legs = np.roll(points, -1, axis=0) - points
         heading = np.arctan2(legs[:, 1], legs[:, 0])
-        turn = np.degrees(
-            np.abs((heading - np.roll(heading, 1) + math.pi) % (2 * math.pi) - math.pi)
-        )
+        turn = np.degrees(angle_between(heading, np.roll(heading, 1)))
         if turn.max() <= MAX_CORNER_DEG and np.linalg.norm(legs, axis=1).min() > 0.1 * size:
             return points
 
@@ -173,10 +172,9 @@ def _fits(
     gap = OBSTACLE_GAP * radius
     if polygon.min() < gap or polygon.max() > size - gap:
         return False
-    if len(polygon) < 3 or _area(polygon) < (2.0 * radius) ** 2:
+    if len(polygon) < 3 or abs(signed_area(polygon)) < (2.0 * radius) ** 2:
         return False
-    contour = polygon.astype(np.float32).reshape(-1, 1, 2)
-    if any(cv2.pointPolygonTest(contour, (float(x), float(y)), False) >= 0 for x, y in starts):
+    if polygon_contains(polygon, starts).any():
         return False
     a, b = polygon, np.roll(polygon, -1, axis=0)
     if segment_distances(starts, ends, a, b).min() < ROUTE_CLEARANCE * radius:
@@ -184,17 +182,9 @@ def _fits(
     for other in placed:
         if segment_distances(a, b, other, np.roll(other, -1, axis=0)).min() < gap:
             return False
-        inner = other.astype(np.float32).reshape(-1, 1, 2)
-        if cv2.pointPolygonTest(inner, (float(a[0, 0]), float(a[0, 1])), False) >= 0:
-            return False
-        if cv2.pointPolygonTest(contour, (float(other[0, 0]), float(other[0, 1])), False) >= 0:
+        if polygon_contains(other, a[:1]).any() or polygon_contains(polygon, other[:1]).any():
             return False
     return True
-
-
-def _area(polygon: NDArray[np.float64]) -> float:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)))
 
 
 # --------------------------------------------------------------------------------- writing
