@@ -33,17 +33,17 @@ from viewatlas.core.contracts import (
     ViewEncoder,
 )
 from viewatlas.core.errors import ConfigError
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
-from viewatlas.core.seeding import rng_for
-from viewatlas.world.drivers import Driver, LoopDriver, RandomDriver, make_driver
-from viewatlas.truth.evaluation import GroundTruth, Thresholds
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
+from viewatlas.truth.evaluation import GroundTruth, Thresholds
+from viewatlas.world.drivers import Driver, LoopDriver, RandomDriver, make_driver
 from viewatlas.world.world import load_world
 
 LOCALISATION_STEPS = 1000

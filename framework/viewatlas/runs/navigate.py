@@ -25,21 +25,21 @@ from viewatlas.core.atomic import write_json
 from viewatlas.core.config import load_config
 from viewatlas.core.contracts import Command, LoopFilterContext
 from viewatlas.core.errors import ConfigError, UserError
+from viewatlas.core.geometry import angle_between, wrap_angle
+from viewatlas.core.seeding import rng_for
+from viewatlas.drawing import routes_figure, save_figure
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GTModel, gt_model
 from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
+from viewatlas.runs.learn import build_components
 from viewatlas.runs.runinfo import write_run_info
-from viewatlas.core.seeding import rng_for
-from viewatlas.drawing import routes_figure, save_figure
+from viewatlas.runs.session import Session
 from viewatlas.truth.evaluation import Thresholds
 from viewatlas.truth.geodesic import FreeSpace
-from viewatlas.runs.learn import build_components
-from viewatlas.core.geometry import angle_between, wrap_angle
-from viewatlas.world.pose import Pose
-from viewatlas.runs.session import Session
 from viewatlas.truth.supervisor import model_config, model_world, require_simulated, rv_poses
+from viewatlas.world.pose import Pose
 
 BUDGET_FACTOR = 3
 """A trial may take this many times the command count of the route from its start RV."""

@@ -40,6 +40,8 @@ from viewatlas.core.atomic import write_json
 from viewatlas.core.config import Config
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair
 from viewatlas.core.errors import LogError
+from viewatlas.core.geometry import compose, same_place
+from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
 from viewatlas.host import PluginHost
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
@@ -47,16 +49,14 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
-from viewatlas.truth.closures import ClosureLog
-from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
-from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
-from viewatlas.truth.evaluation import EventJudge
 from viewatlas.runs.learn import build_components
-from viewatlas.world.log_checks import beam_evidence_of, inspect_scans, print_warnings
-from viewatlas.core.geometry import compose, same_place
-from viewatlas.truth.reference import read_reference
+from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
 from viewatlas.runs.training import memory_error
+from viewatlas.truth.closures import ClosureLog
+from viewatlas.truth.evaluation import EventJudge
+from viewatlas.truth.reference import read_reference
+from viewatlas.world.log_checks import beam_evidence_of, inspect_scans, print_warnings
+from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
 
 NAMED_CONFIG = "laser-logs"
 """The named config ``viewatlas replay`` starts from (``viewatlas/defaults/laser-logs.toml``)."""

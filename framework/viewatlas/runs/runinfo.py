@@ -17,8 +17,8 @@ from typing import Any
 from viewatlas import __version__
 from viewatlas.core.atomic import write_json, write_text
 from viewatlas.core.config import Config, build_options
-from viewatlas.host import PluginHost
 from viewatlas.core.slots import MULTI_SLOTS, SLOTS
+from viewatlas.host import PluginHost
 
 RUN_FILE = "run.json"
 CONFIG_FILE = "config.toml"

@@ -16,14 +16,14 @@ from tqdm import tqdm
 from viewatlas.core.config import Config
 from viewatlas.core.contracts import Command, CommandLimits, View
 from viewatlas.core.errors import ConfigError
+from viewatlas.core.seeding import rng_for
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import describe_plugins
-from viewatlas.core.seeding import rng_for
 from viewatlas.world.compass import Compass
-from viewatlas.world.protocols import Observer, Sensor, SensorContext
 from viewatlas.world.drivers import Driver
 from viewatlas.world.events import StepDone, ViewSensed
 from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import Observer, Sensor, SensorContext
 from viewatlas.world.scene import WorldScene
 from viewatlas.world.simulator import Simulator
 from viewatlas.world.world import World

@@ -22,9 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair, InverseMemory, ViewEncoder
-from viewatlas.world.protocols import Sensor
-from viewatlas.world.pose import Pose
 from viewatlas.runs.session import Session
+from viewatlas.world.pose import Pose
+from viewatlas.world.protocols import Sensor
 from viewatlas.world.simulator import Simulator
 
 _BATCH = 256

@@ -40,11 +40,10 @@ REPORT_KEYS = {
 }
 
 
-@pytest.fixture(scope="module")
-def three_laps(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("learn") / "three"
-    assert main(["learn", "--laps", "3", "--out", str(out), *FAST]) == 0
-    return out
+@pytest.fixture
+def three_laps(paper_run: Path) -> Path:
+    """The test run's shared three laps of the paper world (``tests/conftest.py``)."""
+    return paper_run
 
 
 def test_learn_writes_every_output(three_laps: Path) -> None:

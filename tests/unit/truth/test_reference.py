@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from psygnal import Signal
 
+from paths import DATA
 from viewatlas.cli import main
 from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import between
@@ -26,7 +27,6 @@ from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import sample_drive
 from viewatlas_plugins.rosbag import RosBag
 
-DATA = Path(__file__).parent / "data"
 INTEL = DATA / "intel-raw-cut.clf.gz"
 INTEL_REFERENCE = DATA / "intel-raw-cut.reference.txt"
 FREIBURG = DATA / "freiburg-079-raw-cut.clf.gz"

@@ -18,15 +18,12 @@ from viewatlas.truth.geodesic import FreeSpace
 from viewatlas.truth.supervisor import rv_poses
 from viewatlas.world.world import load_world
 
-LEARN = ["--laps", "3", "--set", "training.pairs=1500", "--set", "training.held_out=100"]
 
-
-@pytest.fixture(scope="module")
-def learnt(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A model of three laps of the paper world (kept pristine: tests copy it)."""
-    out = tmp_path_factory.mktemp("gt") / "paper"
-    assert main(["learn", "--out", str(out), "--quiet", *LEARN]) == 0
-    return out
+@pytest.fixture
+def learnt(paper_run: Path) -> Path:
+    """The test run's shared model of three laps of the paper world (kept pristine: tests
+    copy it)."""
+    return paper_run
 
 
 @pytest.fixture

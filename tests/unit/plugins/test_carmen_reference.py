@@ -17,12 +17,12 @@ from pathlib import Path
 
 import pytest
 
+from paths import DATA
 from viewatlas.cli import main
 from viewatlas.host import PluginHost
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog
 
-DATA = Path(__file__).parent / "data"
 INTEL_RAW = DATA / "intel-raw-cut.clf.gz"
 INTEL_CORRECTED = DATA / "intel-corrected.log.gz"
 FREIBURG_RAW = DATA / "freiburg-079-raw-cut.clf.gz"

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from paths import ROOT
 from viewatlas.core.config import load_config
 from viewatlas.core.contracts import Command, CommandLimits
 from viewatlas.core.errors import CommandError, ConfigError, WorldError
@@ -26,7 +27,6 @@ from viewatlas.world.pose import Pose
 from viewatlas.world.simulator import Simulator
 from viewatlas.world.world import Robot, Route, World
 
-ROOT = Path(__file__).resolve().parent.parent
 LIMITS = CommandLimits.for_world(100.0, 4.0, 0.03)
 LOOP_POINTS = ((50.0, 12.0), (85.0, 15.0), (88.0, 80.0), (15.0, 85.0), (12.0, 15.0))
 

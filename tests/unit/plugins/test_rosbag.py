@@ -25,13 +25,14 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from paths import TESTS
 from viewatlas.core.errors import ConfigError, LogError
 from viewatlas.core.geometry import between, compose, wrap_angle
 from viewatlas.host import PluginHost
 from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
 from viewatlas_plugins.rosbag import LASER_SCAN, ODOMETRY, POSE_STAMPED, RosBag
 
-_HERE = Path(__file__).parent
+_HERE = TESTS
 _INTEL = _HERE / "data" / "intel-corrected.log.gz"
 if not _INTEL.exists():
     _INTEL = _HERE.parents[1] / "shared" / "data" / "intel" / "intel-corrected.log.gz"

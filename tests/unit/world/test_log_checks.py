@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from paths import DATA
 from viewatlas.cli import main
 from viewatlas.core.contracts import View
 from viewatlas.core.errors import ConfigError
@@ -26,7 +27,7 @@ from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog, SampleScan, sample_drive, write_drive
 
-INTEL = Path(__file__).parent / "data" / "intel-corrected.log.gz"
+INTEL = DATA / "intel-corrected.log.gz"
 
 
 def clean_drive(

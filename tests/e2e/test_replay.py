@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from paths import DATA
 from viewatlas.cli import main
 from viewatlas.core.contracts import Command
 from viewatlas.core.errors import LogError
@@ -22,7 +23,7 @@ from viewatlas.learning.model import load_model
 from viewatlas.runs.replay import command_of, log_limits
 from viewatlas.world.protocols import ReplayContext, Scan
 
-INTEL = Path(__file__).parent / "data" / "intel-corrected.log.gz"
+INTEL = DATA / "intel-corrected.log.gz"
 
 
 def read(path: Path, skip_bad: bool = False, **options: object) -> tuple[list[Scan], int]:

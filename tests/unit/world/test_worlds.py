@@ -16,6 +16,7 @@ import pytest
 
 import viewatlas.world.world as world_module
 import viewatlas.world.worldgen as worldgen_module
+from paths import BAD_WORLDS, ROOT
 from viewatlas.core.contracts import CommandLimits
 from viewatlas.core.errors import WorldError
 from viewatlas.world.drivers import LoopDriver
@@ -34,8 +35,7 @@ from viewatlas.world.world import (
 )
 from viewatlas.world.worldgen import random_world, world_to_toml, write_world
 
-ROOT = Path(__file__).resolve().parent.parent
-BAD = Path(__file__).resolve().parent / "bad_worlds"
+BAD = BAD_WORLDS
 SHIPPED = ["blobs", "maze", "office", "paper"]
 
 

@@ -20,6 +20,7 @@ import pytest
 import viewatlas.testing as kit
 from broken_plugins import correct, float32_ranges
 from broken_plugins.correct import RingOptions, RingSensor
+from paths import ROOT
 from viewatlas.core.errors import PluginError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
@@ -36,7 +37,6 @@ from viewatlas.testing import (
 from viewatlas.testing.sensor_checks import world_scene
 from viewatlas.world.world import World
 
-ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "example_plugin"
 
 # module of tests/broken_plugins -> {the checks that must fail: a pattern of the message}

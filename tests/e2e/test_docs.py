@@ -9,13 +9,13 @@ from pathlib import Path
 
 import pytest
 
+from paths import ROOT
 from viewatlas.cli import build_parser
 from viewatlas.core.config import default_text, load_config
 from viewatlas.core.slots import SLOT_SPECS, SLOTS
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import resolved_config
 
-ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
