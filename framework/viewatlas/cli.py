@@ -291,7 +291,7 @@ def parse_pose(text: str) -> tuple[float, float, float]:
 def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.core.config import load_config
     from viewatlas.host import PluginHost
-    from viewatlas.runs.runinfo import write_run_info
+    from viewatlas.runs.runinfo import world_record, write_run_info
     from viewatlas.runs.session import Session
     from viewatlas.world.pose import Pose
     from viewatlas.world.world import load_world
@@ -313,7 +313,7 @@ def _cmd_render(args: argparse.Namespace, out: TextIO) -> int:
         host,
         command=["viewatlas", *args.argv],
         plugins=session.describe_plugins(),
-        world={"name": world.name, "source": str(world.source) if world.source else None},
+        world=world_record(world),
     )
     written += session.close(out_dir)
     if not args.quiet:
@@ -376,7 +376,7 @@ def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
 def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.core.config import load_config
     from viewatlas.host import PluginHost
-    from viewatlas.runs.runinfo import write_run_info
+    from viewatlas.runs.runinfo import world_record, write_run_info
     from viewatlas.runs.session import Session
     from viewatlas.world.drivers import make_driver
     from viewatlas.world.world import load_world
@@ -397,7 +397,7 @@ def _cmd_drive(args: argparse.Namespace, out: TextIO) -> int:
         host,
         command=["viewatlas", *args.argv],
         plugins=session.describe_plugins(),
-        world={"name": world.name, "source": str(world.source) if world.source else None},
+        world=world_record(world),
     )
     written += session.close(args.out)
     if not args.quiet:

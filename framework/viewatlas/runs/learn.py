@@ -39,7 +39,7 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
+from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_record, write_run_info
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
 from viewatlas.truth.evaluation import GroundTruth, Thresholds
@@ -72,6 +72,27 @@ class Components:
             options,
             self.reference_test,
             self.limits,
+        )
+
+    def model(
+        self,
+        learner: Learner,
+        config: Config,
+        host: PluginHost,
+        plugins: dict[str, Any],
+        run: dict[str, Any],
+        geography: Geography,
+    ) -> Model:
+        """The model a run of these components learnt: the learner's and the memory's state,
+        the resolved config, the plugins used, what the run records (``run``) and T's
+        regions. ``learn`` and ``replay`` both save this."""
+        return Model(
+            learner=learner.state(),
+            memory=self.memory.state(),
+            config=resolved_config(config, host).data,
+            plugins=plugins,
+            run=run,
+            extra={GEOGRAPHY_KEY: geography.to_dict()},
         )
 
 
@@ -146,7 +167,7 @@ class LearnRun:
         self.command = list(command)
         self.host = PluginHost()
         self.world = load_world(config.data["world"])
-        self.session = Session(config, self.host, self.world)
+        self.session = Session(config, self.host, self.world, connect=False)
         self.truth = GroundTruth(Thresholds.for_world(self.world.size), self.world.size)
         self.session.view_sensed.connect(self.truth.on_view_sensed)
         self.components = build_components(config, self.host, self.session.limits, self.truth)
@@ -155,8 +176,7 @@ class LearnRun:
         self.truth.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
-        self.session.learner = self.learner
-        self.session.truth = self.truth
+        self.session.connect_observers(self.learner, self.truth)
         self.memory_figures: dict[str, Any] = {}
         self.learning_seconds = 0.0
         self.learning_steps = 0
@@ -294,18 +314,14 @@ class LearnRun:
 
     def save_model(self) -> Path:
         """Write ``model.json`` atomically (the state before the localisation lap)."""
-        model = Model(
-            learner=self.learner.state(),
-            memory=self.components.memory.state(),
-            config=resolved_config(self.config, self.host).data,
-            plugins=self.plugins(),
-            run={
-                "steps": self.learner.step,
-                "statistics": self.statistics.to_dict(),
-                "evaluation": self.truth.state(),
-                "memory": self.memory_figures,
-            },
-            extra={GEOGRAPHY_KEY: self.geography().to_dict()},
+        run = {
+            "steps": self.learner.step,
+            "statistics": self.statistics.to_dict(),
+            "evaluation": self.truth.state(),
+            "memory": self.memory_figures,
+        }
+        model = self.components.model(
+            self.learner, self.config, self.host, self.plugins(), run, self.geography()
         )
         return save_model(self.out_dir / MODEL_FILE, model)
 
@@ -367,10 +383,7 @@ class LearnRun:
             self.host,
             command=self.command,
             plugins=self.plugins(),
-            world={
-                "name": self.world.name,
-                "source": str(self.world.source) if self.world.source else None,
-            },
+            world=world_record(self.world),
         )
         written += self.session.close(self.out_dir)
         return written

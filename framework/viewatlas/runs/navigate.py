@@ -34,7 +34,7 @@ from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
 from viewatlas.runs.learn import build_components
-from viewatlas.runs.runinfo import write_run_info
+from viewatlas.runs.runinfo import world_record, write_run_info
 from viewatlas.runs.session import Session
 from viewatlas.truth.evaluation import Thresholds
 from viewatlas.truth.geodesic import FreeSpace
@@ -322,9 +322,6 @@ class NavigationRun:
             self.host,
             command=self.command,
             plugins=self.model.plugins,
-            world={
-                "name": self.world.name,
-                "source": str(self.world.source) if self.world.source else None,
-            },
+            world=world_record(self.world),
         )
         return written

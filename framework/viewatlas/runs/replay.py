@@ -45,12 +45,12 @@ from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajector
 from viewatlas.host import PluginHost
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
-from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
+from viewatlas.learning.geography import Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
-from viewatlas.learning.model import MODEL_FILE, Model, save_model
+from viewatlas.learning.model import MODEL_FILE, save_model
 from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runs.learn import build_components
-from viewatlas.runs.runinfo import describe_plugins, resolved_config, write_run_info
+from viewatlas.runs.runinfo import describe_plugins, write_run_info
 from viewatlas.runs.training import memory_error
 from viewatlas.truth.closures import ClosureLog
 from viewatlas.truth.evaluation import EventJudge
@@ -452,13 +452,10 @@ class ReplayRun:
         """Write the model, the statistics, ``replay.png``, ``atlas.png``, ``range.png``,
         ``report.json`` and the run records."""
         atlas = self.learner.atlas
-        model = Model(
-            learner=self.learner.state(),
-            memory=self.components.memory.state(),
-            config=resolved_config(self.config, self.host).data,
-            plugins=self.plugins(),
-            run={"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures},
-            extra={GEOGRAPHY_KEY: Geography.automatic(atlas, self.config.seed).to_dict()},
+        run = {"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures}
+        geography = Geography.automatic(atlas, self.config.seed)
+        model = self.components.model(
+            self.learner, self.config, self.host, self.plugins(), run, geography
         )
         out = self.out_dir
         written = [

@@ -19,6 +19,7 @@ from viewatlas.core.atomic import write_json, write_text
 from viewatlas.core.config import Config, build_options
 from viewatlas.core.slots import MULTI_SLOTS, SLOTS
 from viewatlas.host import PluginHost
+from viewatlas.world.world import World
 
 RUN_FILE = "run.json"
 CONFIG_FILE = "config.toml"
@@ -46,6 +47,11 @@ def resolved_config(config: Config, host: PluginHost) -> Config:
                 dotted = f"{slot}.{name}.{key}" if slot in MULTI_SLOTS else f"{slot}.{key}"
                 values[dotted] = list(value) if isinstance(value, tuple) else value
     return config.with_values(values, source=PLUGIN_DEFAULTS) if values else config
+
+
+def world_record(world: World) -> dict[str, Any]:
+    """What ``run.json`` records of a run's world: its name and the file it came from."""
+    return {"name": world.name, "source": str(world.source) if world.source else None}
 
 
 def write_run_info(

@@ -44,7 +44,19 @@ class Session:
 
     view_sensed = Signal(ViewSensed)
 
-    def __init__(self, config: Config, host: PluginHost, world: World) -> None:
+    def __init__(
+        self, config: Config, host: PluginHost, world: World, *, connect: bool = True
+    ) -> None:
+        """Build the simulator, the sensor and the observers.
+
+        Args:
+            config: the resolved configuration.
+            host: the plugin host that builds the sensor and the observers.
+            world: the world the robot is in.
+            connect: connect the observers now, to a session without a learner. A learning
+                run passes ``False`` and calls :meth:`connect_observers` once its learner
+                exists, so that every observer connects to a session that has it.
+        """
         self.config = config
         self.host = host
         self.world = world
@@ -67,11 +79,28 @@ class Session:
             observer = host.build("observers", name, config.plugin_table("observers", name), self)
             self.observers.append(observer)
         self.plugins["observers"] = config.selected("observers")
+        self.last_view: View | None = None
+        self.learner: Learner | None = None
+        self.truth: GroundTruth | None = None
+        self._connected = False
+        if connect:
+            self.connect_observers()
+
+    def connect_observers(
+        self, learner: Learner | None = None, truth: GroundTruth | None = None
+    ) -> None:
+        """Give the session its learner and ground truth (``None`` for a run that learns
+        nothing), then connect every observer: they see both from their first signal.
+
+        Raises:
+            RuntimeError: the observers are already connected.
+        """
+        if self._connected:
+            raise RuntimeError("the session's observers are already connected")
+        self.learner, self.truth = learner, truth
+        self._connected = True
         for observer in self.observers:
             observer.connect(self)
-        self.last_view: View | None = None
-        self.learner: Learner | None = None  # set by a learning run, for the observers
-        self.truth: GroundTruth | None = None  # the ground truth of a learning run
 
     def _build_sensor(self) -> Sensor:
         sensor = self.make_sensor()
