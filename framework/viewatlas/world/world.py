@@ -11,18 +11,31 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar, TypeVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
 from viewatlas.core.errors import WorldError
 from viewatlas.core.geometry import polygon_distance, signed_area
+from viewatlas.core.validation import (
+    Flag,
+    Name,
+    Number,
+    Points,
+    Positive,
+    Table,
+    first_problem,
+    numbers,
+    tables,
+)
 from viewatlas.world.pose import Pose
 
 
@@ -126,13 +139,65 @@ class World:
 
 # --------------------------------------------------------------------------------- loading
 
-WORLD_KEYS = ("name", "size", "wall_height", "robot", "obstacles", "routes")
-"""The top-level keys of a TOML world."""
-SIDECAR_KEYS = ("image", "simplify", "name", "size", "wall_height", "robot", "routes")
-"""The top-level keys of a PNG world's TOML sidecar."""
-ROBOT_KEYS = ("start", "radius")
-OBSTACLE_KEYS = ("polygon",)
-ROUTE_KEYS = ("name", "points", "closed")
+_NEEDS = "a world needs name, size, robot.start and robot.radius"
+_T = TypeVar("_T", bound=Table)
+
+
+class RobotTable(Table):
+    """``[robot]``: where the robot starts and how large it is."""
+
+    what: ClassVar[str] = "the robot table"
+    needs: ClassVar[str] = _NEEDS
+    start: numbers(3, "[x, y, heading_deg]")  # type: ignore[valid-type]
+    radius: Positive
+
+
+class ObstacleTable(Table):
+    """One ``[[obstacles]]`` table: a polygon."""
+
+    what: ClassVar[str] = ""  # named by its place: obstacles[i]
+    needs: ClassVar[str] = "an obstacle is a polygon"
+    polygon: Points
+
+
+class RouteTable(Table):
+    """One ``[[routes]]`` table: leading points the loop driver follows."""
+
+    what: ClassVar[str] = ""  # named by its place: routes[j]
+    needs: ClassVar[str] = "a route needs name and points"
+    name: Name
+    points: Points
+    closed: Flag = True
+
+
+class WorldFile(Table):
+    """A TOML world file, declared: :func:`load_world` validates a file against it."""
+
+    what: ClassVar[str] = "a world file"
+    needs: ClassVar[str] = _NEEDS
+    name: Name
+    size: Positive
+    wall_height: Positive | None = None
+    robot: RobotTable
+    obstacles: Annotated[list[ObstacleTable], tables("obstacles")] = Field(default_factory=list)
+    routes: Annotated[list[RouteTable], tables("routes")] = Field(default_factory=list)
+
+
+class SidecarFile(Table):
+    """A PNG world's TOML sidecar: a world file whose obstacles come from the image."""
+
+    what: ClassVar[str] = "a PNG world's sidecar"
+    needs: ClassVar[str] = "a PNG world's sidecar needs image, size, robot.start and robot.radius"
+    refused: ClassVar[dict[str, str]] = {"obstacles": "its obstacles come from the image"}
+    image: Name | None = None
+    simplify: Number | None = None
+    name: Name | None = None
+    size: Positive
+    wall_height: Positive | None = None
+    robot: RobotTable
+    routes: Annotated[list[RouteTable], tables("routes")] = Field(default_factory=list)
+
+
 DEFAULT_SIMPLIFY = 0.005
 """A PNG world's default contour tolerance, as a fraction of the size (0.5 %)."""
 BLACK_BELOW = 128
@@ -235,34 +300,52 @@ def _load_document(
     source = file if isinstance(file, Path) else None
     if image is not None or "image" in data:
         return _load_png_world(data, label, folder, image, source)
-    _check_keys(data, WORLD_KEYS, label, "", "a world file")
-    name = _string(_require(data, "name", label), label, "name")
-    obstacles = _parse_obstacles(data.get("obstacles", []), label)
-    return _assemble(data, name, obstacles, label, source, None)
+    document = _declared(WorldFile, data, label)
+    obstacles = [_polygon(o.polygon) for o in document.obstacles]
+    return _assemble(document, document.name, obstacles, label, source, None)
+
+
+def _declared(model: type[_T], data: object, label: str) -> _T:
+    """``data`` validated against ``model``, or a WorldError naming the first problem."""
+    document, problem = first_problem(model, data)
+    if problem is not None:
+        raise WorldError(f"{label}: {problem}")
+    assert isinstance(document, model)
+    return document
+
+
+def _polygon(points: Sequence[tuple[float, float]] | NDArray[np.float64]) -> NDArray[np.float64]:
+    """The vertices as a read-only contiguous ``(n, 2)`` float64 array."""
+    polygon = np.array(points, dtype=np.float64).reshape(-1, 2)
+    polygon.flags.writeable = False
+    return polygon
 
 
 def _assemble(
-    data: dict[str, Any],
+    document: WorldFile | SidecarFile,
     name: str,
     obstacles: list[NDArray[np.float64]],
     label: str,
     source: Path | None,
     obstacle_labels: list[str] | None,
 ) -> World:
-    """Build the world from the parsed fields and validate its geometry."""
-    size = _positive(_require(data, "size", label), label, "size")
-    wall_height = (
-        _positive(data["wall_height"], label, "wall_height") if "wall_height" in data else 0.0
-    )
-    robot = _parse_robot(_require(data, "robot", label), label)
-    routes = _parse_routes(data.get("routes", []), label)
+    """Build the world from the validated document and validate its geometry."""
+    seen: dict[str, int] = {}
+    for j, route in enumerate(document.routes):
+        if route.name in seen:
+            raise WorldError(
+                f"{label}: routes[{j}].name {route.name!r} repeats "
+                f"routes[{seen[route.name]}].name; route names must be unique."
+            )
+        seen[route.name] = j
+    robot = document.robot
     world = World(
         name=name,
-        size=size,
-        robot=robot,
+        size=document.size,
+        robot=Robot(Pose.from_degrees(*robot.start), robot.radius),
         obstacles=tuple(obstacles),
-        routes=routes,
-        wall_height=wall_height,
+        routes=tuple(Route(r.name, tuple(r.points), r.closed) for r in document.routes),
+        wall_height=document.wall_height or 0.0,
         source=source,
     )
     _validate(world, label, obstacle_labels)
@@ -277,9 +360,9 @@ def _load_png_world(
     source: Path | None,
 ) -> World:
     """A PNG world: obstacles from the image's black regions, the rest from the sidecar."""
-    _check_keys(data, SIDECAR_KEYS, label, "", "a PNG world's sidecar")
-    if "image" in data:
-        image_name = _string(data["image"], label, "image")
+    document = _declared(SidecarFile, data, label)
+    if document.image is not None:
+        image_name = document.image
         if image is not None and Path(image_name).name != image.name:
             raise WorldError(
                 f"{label}: image names {image_name!r}, but the world was loaded from "
@@ -296,20 +379,15 @@ def _load_png_world(
     grey = cv2.imdecode(raw, cv2.IMREAD_GRAYSCALE) if raw.size else None
     if grey is None:
         raise WorldError(f"{label}: image {image_name!r} is not a readable image.")
-    size = _positive(_require(data, "size", label), label, "size")
-    simplify = (
-        _number(data["simplify"], label, "simplify")
-        if "simplify" in data
-        else DEFAULT_SIMPLIFY * size
-    )
+    size = document.size
+    simplify = DEFAULT_SIMPLIFY * size if document.simplify is None else document.simplify
     if simplify < 0.0:
         raise WorldError(f"{label}: simplify is {simplify:g}; it must be 0 or more.")
-    default_name = Path(label).stem
-    name = _string(data["name"], label, "name") if "name" in data else default_name
+    name = Path(label).stem if document.name is None else document.name
     where = f"{label}: image {image_name!r}"
     obstacles = obstacles_from_image(grey, size, simplify=simplify, where=where)
     labels = [f"obstacles[{i}] (a contour of {image_name})" for i in range(len(obstacles))]
-    return _assemble(data, name, obstacles, label, source, labels)
+    return _assemble(document, name, obstacles, label, source, labels)
 
 
 def _beside(folder: Traversable, name: str) -> Traversable:
@@ -395,7 +473,7 @@ def obstacles_from_image(
         polygon = np.clip(outline, 0.0, size)
         if signed_area(polygon) < 0.0:
             polygon = polygon[::-1]
-        polygons.append(_read_only(np.ascontiguousarray(polygon)))
+        polygons.append(_polygon(polygon))
     return polygons
 
 
@@ -430,157 +508,6 @@ def _simple_outline(points: NDArray[np.float64], eps: float, pixel: float) -> ND
     (cx, cy), (rw, rh), angle = cv2.minAreaRect(curve)
     box = cv2.boxPoints(((cx, cy), (max(rw, pixel), max(rh, pixel)), angle))
     return np.asarray(box, dtype=np.float64)
-
-
-# --------------------------------------------------------------------------------- parsing
-
-
-def _kind(value: object) -> str:
-    """The TOML type of ``value``, with its article, for messages."""
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return f"a {type(value).__name__}"
-
-
-def _check_keys(
-    table: dict[str, Any], allowed: tuple[str, ...], label: str, prefix: str, what: str
-) -> None:
-    for key in table:
-        if key == "obstacles" and "image" in allowed:
-            raise WorldError(
-                f"{label}: obstacles is not allowed in {what}; its obstacles come from the image."
-            )
-        if key not in allowed:
-            close = difflib.get_close_matches(key, allowed, n=1)
-            hint = f"did you mean {close[0]!r}?" if close else f"it takes {', '.join(allowed)}."
-            raise WorldError(f"{label}: unknown key {prefix + key!r} in {what}; {hint}")
-
-
-def _require(table: dict[str, Any], key: str, label: str, prefix: str = "") -> Any:
-    if key not in table:
-        needs = (
-            "a PNG world's sidecar needs image, size, robot.start and robot.radius"
-            if "image" in table
-            else "a world needs name, size, robot.start and robot.radius"
-        )
-        raise WorldError(f"{label}: {prefix}{key} is missing; {needs}.")
-    return table[key]
-
-
-def _string(value: object, label: str, field: str) -> str:
-    if not isinstance(value, str):
-        raise WorldError(f"{label}: {field} must be a string, not {_kind(value)}.")
-    if not value.strip():
-        raise WorldError(f"{label}: {field} is empty; it must be a non-empty string.")
-    return value
-
-
-def _number(value: object, label: str, field: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise WorldError(f"{label}: {field} must be a number, not {_kind(value)}.")
-    number = float(value)
-    if not math.isfinite(number):
-        raise WorldError(f"{label}: {field} is {number}; it must be a finite number.")
-    return number
-
-
-def _positive(value: object, label: str, field: str) -> float:
-    number = _number(value, label, field)
-    if number <= 0.0:
-        raise WorldError(f"{label}: {field} is {number:g}; it must be greater than 0.")
-    return number
-
-
-def _table(value: object, label: str, field: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise WorldError(f"{label}: {field} must be a table, not {_kind(value)}.")
-    return value
-
-
-def _tables(value: object, label: str, field: str) -> list[dict[str, Any]]:
-    if not isinstance(value, list) or not all(isinstance(item, dict) for item in value):
-        raise WorldError(
-            f"{label}: {field} must be an array of tables (write each as [[{field}]]), "
-            f"not {_kind(value)}."
-        )
-    return value
-
-
-def _numbers(value: object, count: int, label: str, field: str, shape: str) -> list[float]:
-    if not isinstance(value, list) or len(value) != count:
-        got = f"{len(value)} items" if isinstance(value, list) else _kind(value)
-        raise WorldError(f"{label}: {field} must be an array {shape}, not {got}.")
-    return [_number(item, label, f"{field}[{i}]") for i, item in enumerate(value)]
-
-
-def _point_list(value: object, label: str, field: str) -> NDArray[np.float64]:
-    if not isinstance(value, list):
-        raise WorldError(f"{label}: {field} must be an array of [x, y] points, not {_kind(value)}.")
-    points = [_numbers(item, 2, label, f"{field}[{i}]", "[x, y]") for i, item in enumerate(value)]
-    return np.array(points, dtype=np.float64).reshape(-1, 2)
-
-
-def _parse_robot(value: object, label: str) -> Robot:
-    robot = _table(value, label, "robot")
-    _check_keys(robot, ROBOT_KEYS, label, "robot.", "the robot table")
-    start = _numbers(
-        _require(robot, "start", label, "robot."), 3, label, "robot.start", "[x, y, heading_deg]"
-    )
-    radius = _positive(_require(robot, "radius", label, "robot."), label, "robot.radius")
-    return Robot(Pose.from_degrees(*start), radius)
-
-
-def _parse_obstacles(value: object, label: str) -> list[NDArray[np.float64]]:
-    polygons = []
-    for i, table in enumerate(_tables(value, label, "obstacles")):
-        field = f"obstacles[{i}]"
-        _check_keys(table, OBSTACLE_KEYS, label, f"{field}.", f"{field}")
-        if "polygon" not in table:
-            raise WorldError(f"{label}: {field}.polygon is missing; an obstacle is a polygon.")
-        polygon = _point_list(table["polygon"], label, f"{field}.polygon")
-        polygons.append(_read_only(polygon))
-    return polygons
-
-
-def _parse_routes(value: object, label: str) -> tuple[Route, ...]:
-    routes: list[Route] = []
-    seen: dict[str, int] = {}
-    for j, table in enumerate(_tables(value, label, "routes")):
-        field = f"routes[{j}]"
-        _check_keys(table, ROUTE_KEYS, label, f"{field}.", field)
-        for key in ("name", "points"):
-            if key not in table:
-                raise WorldError(
-                    f"{label}: {field}.{key} is missing; a route needs name and points."
-                )
-        name = _string(table["name"], label, f"{field}.name")
-        if name in seen:
-            raise WorldError(
-                f"{label}: {field}.name {name!r} repeats routes[{seen[name]}].name; route names "
-                "must be unique."
-            )
-        seen[name] = j
-        closed = table.get("closed", True)
-        if not isinstance(closed, bool):
-            raise WorldError(f"{label}: {field}.closed must be true or false, not {_kind(closed)}.")
-        points = _point_list(table["points"], label, f"{field}.points")
-        routes.append(Route(name, tuple((float(x), float(y)) for x, y in points), closed))
-    return tuple(routes)
-
-
-def _read_only(array: NDArray[np.float64]) -> NDArray[np.float64]:
-    array.flags.writeable = False
-    return array
 
 
 # --------------------------------------------------------------------------------- validation
