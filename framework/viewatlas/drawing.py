@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib as mpl
 import networkx as nx
@@ -36,6 +37,9 @@ from viewatlas.core.contracts import View
 from viewatlas.world.colours import obstacle_colours
 from viewatlas.world.pose import Pose
 from viewatlas.world.world import World
+
+if TYPE_CHECKING:
+    from viewatlas.learning.statistics import LapStatistics
 
 ROBOT_COLOUR = "#111111"
 """The robot's dark triangle."""
@@ -451,11 +455,70 @@ def save_figure(fig: Figure, path: Path | str) -> Path:
     return target
 
 
+def statistics_figure(statistics: LapStatistics, *, dpi: float = 100.0) -> Figure:
+    """The paper's Fig. 3 (``stats.png``): the five statistics of learning against the number
+    of full revolutions.
+
+    Views, introduced, merged and active neighbourhoods share the left axis; commands,
+    much larger, are on the right axis (the legend says so). A partial last lap is
+    labelled as such; a dotted line marks the lap after which the active neighbourhoods are
+    stable (:meth:`~viewatlas.learning.statistics.LapStatistics.stabilized_at_lap`).
+
+    Returns:
+        The figure, on an Agg canvas (no display, no pyplot).
+    """
+    fig = Figure(figsize=(7.5, 5.0), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.set_title("Statistics of learning per lap (the paper's Fig. 3)")
+    ax.set_xlabel("full revolutions (laps)")
+    ax.set_ylabel("views, neighbourhoods")
+    rows = statistics.rows
+    if not rows:
+        ax.text(0.5, 0.5, "no lap recorded", transform=ax.transAxes, ha="center")
+        return fig
+    laps = [r.lap for r in rows]
+    curves = (
+        ("views", "views in VIEWS", "tab:blue", "o"),
+        ("introduced", "neighbourhoods introduced", "tab:orange", "s"),
+        ("merged", "neighbourhoods merged", "tab:red", "v"),
+        ("active", "active neighbourhoods", "tab:green", "D"),
+    )
+    handles = []
+    for name, label, colour, marker in curves:
+        values = [getattr(r, name) for r in rows]
+        (line,) = ax.plot(laps, values, color=colour, marker=marker, ms=4, label=label)
+        handles.append(line)
+    right = ax.twinx()
+    right.set_ylabel("commands")
+    (line,) = right.plot(
+        laps,
+        [r.commands for r in rows],
+        color="0.35",
+        ls="--",
+        marker=".",
+        label="commands (right axis)",
+    )
+    handles.append(line)
+    right.set_ylim(bottom=0)
+    ax.set_ylim(bottom=0)
+    ax.set_xticks(laps, [f"{r.lap}\n(partial)" if r.partial else str(r.lap) for r in rows])
+    stable = statistics.stabilized_at_lap()
+    if stable is not None and len(statistics.complete_rows) > 1:
+        handles.append(
+            ax.axvline(stable, color="k", ls=":", lw=1, label=f"active stable after lap {stable}")
+        )
+    ax.grid(True, alpha=0.3)
+    fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize="small")
+    return fig
+
+
 __all__ = [
     "beam_ends",
     "obstacle_colours",
     "range_figure",
     "robot_triangle",
     "save_figure",
+    "statistics_figure",
     "supervisor_figure",
 ]

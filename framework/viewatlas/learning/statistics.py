@@ -13,7 +13,8 @@ neighbourhoods minus merged neighbourhoods'" (the paper, section 4).
 end_lap` each time the driver completes a lap, and :meth:`~LapStatistics.finish` at the end.
 Each lap gives one :class:`LapRow` of counts since the start of learning; ``stats.csv`` holds
 them (:meth:`~LapStatistics.write_csv`) and ``stats.png`` plots them
-(:meth:`~LapStatistics.write_png`).
+(:func:`viewatlas.drawing.statistics_figure`: drawing is a layer of its own, so this module
+loads no plotting library).
 
 The first view counts as a view and as an introduced neighbourhood: the learner creates the
 first neighbourhood with it at step 0. A command is a processed step after the first view
@@ -41,10 +42,8 @@ from pathlib import Path
 from typing import IO, Any, Protocol
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
-from viewatlas.core.atomic import atomic_path, write_with
+from viewatlas.core.atomic import write_with
 from viewatlas.learning.events import (
     LearnerStepDone,
     LoopClosed,
@@ -332,70 +331,6 @@ class LapStatistics:
             writer.writerows(r.csv_values() for r in rows)
 
         return write_with(path, write)
-
-    def figure(self, *, dpi: float = 100.0) -> Figure:
-        """The paper's Fig. 3: the five statistics against the number of full revolutions.
-
-        Views, introduced, merged and active neighbourhoods share the left axis; commands,
-        much larger, are on the right axis (the legend says so). A partial last lap is
-        labelled as such; a dotted line marks :meth:`stabilized_at_lap`.
-
-        Returns:
-            The figure, on an Agg canvas (no display, no pyplot).
-        """
-        fig = Figure(figsize=(7.5, 5.0), dpi=dpi, layout="constrained")
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot()
-        ax.set_title("Statistics of learning per lap (the paper's Fig. 3)")
-        ax.set_xlabel("full revolutions (laps)")
-        ax.set_ylabel("views, neighbourhoods")
-        rows = self.rows
-        if not rows:
-            ax.text(0.5, 0.5, "no lap recorded", transform=ax.transAxes, ha="center")
-            return fig
-        laps = [r.lap for r in rows]
-        curves = (
-            ("views", "views in VIEWS", "tab:blue", "o"),
-            ("introduced", "neighbourhoods introduced", "tab:orange", "s"),
-            ("merged", "neighbourhoods merged", "tab:red", "v"),
-            ("active", "active neighbourhoods", "tab:green", "D"),
-        )
-        handles = []
-        for name, label, colour, marker in curves:
-            values = [getattr(r, name) for r in rows]
-            (line,) = ax.plot(laps, values, color=colour, marker=marker, ms=4, label=label)
-            handles.append(line)
-        right = ax.twinx()
-        right.set_ylabel("commands")
-        (line,) = right.plot(
-            laps,
-            [r.commands for r in rows],
-            color="0.35",
-            ls="--",
-            marker=".",
-            label="commands (right axis)",
-        )
-        handles.append(line)
-        right.set_ylim(bottom=0)
-        ax.set_ylim(bottom=0)
-        ax.set_xticks(laps, [f"{r.lap}\n(partial)" if r.partial else str(r.lap) for r in rows])
-        stable = self.stabilized_at_lap()
-        if stable is not None and len(self._completed) > 1:
-            handles.append(
-                ax.axvline(
-                    stable, color="k", ls=":", lw=1, label=f"active stable after lap {stable}"
-                )
-            )
-        ax.grid(True, alpha=0.3)
-        fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize="small")
-        return fig
-
-    def write_png(self, path: Path | str, *, dpi: float = 100.0) -> Path:
-        """Write :meth:`figure` to ``path`` (``stats.png``) atomically."""
-        fig = self.figure(dpi=dpi)
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=fig.dpi)
-        return Path(path)
 
     # -- the model file ---------------------------------------------------------------
 

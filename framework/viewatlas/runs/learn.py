@@ -34,6 +34,7 @@ from viewatlas.core.contracts import (
 )
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.seeding import rng_for
+from viewatlas.drawing import save_figure, statistics_figure
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
@@ -373,7 +374,7 @@ class LearnRun:
         written = [
             self.save_model(),
             self.statistics.write_csv(self.out_dir / "stats.csv"),
-            self.statistics.write_png(self.out_dir / "stats.png"),
+            save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png"),
         ]
         self.localise()
         written.append(write_json(self.out_dir / "report.json", self.report()))

@@ -41,7 +41,13 @@ from viewatlas.core.config import Config
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair
 from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import compose, same_place
-from viewatlas.drawing import atlas_figure, range_figure, save_figure, trajectory_figure
+from viewatlas.drawing import (
+    atlas_figure,
+    range_figure,
+    save_figure,
+    statistics_figure,
+    trajectory_figure,
+)
 from viewatlas.host import PluginHost
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
@@ -461,7 +467,7 @@ class ReplayRun:
         written = [
             save_model(out / MODEL_FILE, model),
             self.statistics.write_csv(out / "stats.csv"),
-            self.statistics.write_png(out / "stats.png"),
+            save_figure(statistics_figure(self.statistics), out / "stats.png"),
         ]
         steps = atlas.views.steps
         # Without a reference pose, the dead-reckoned odometry is all there is to draw.

@@ -14,6 +14,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from psygnal import Signal
 
+from viewatlas.drawing import save_figure, statistics_figure
 from viewatlas.learning.events import (
     LearnerStepDone,
     LinkAdded,
@@ -253,7 +254,7 @@ def test_read_csv_rejects_other_files(tmp_path: Path) -> None:
 
 def test_png_is_readable_and_shows_the_curves(tmp_path: Path) -> None:
     _, stats = scripted()
-    path = stats.write_png(tmp_path / "stats.png")
+    path = save_figure(statistics_figure(stats), tmp_path / "stats.png")
     image = cv2.imread(str(path))
     assert image is not None and image.shape[2] == 3
     assert image.shape[0] > 300 and image.shape[1] > 500
@@ -264,7 +265,7 @@ def test_png_is_readable_and_shows_the_curves(tmp_path: Path) -> None:
 
 def test_figure_is_fig_3_with_commands_on_a_second_axis() -> None:
     _, stats = scripted()
-    fig = stats.figure()
+    fig = statistics_figure(stats)
     assert isinstance(fig.canvas, FigureCanvasAgg)
     main, right = fig.axes
     assert "Fig. 3" in main.get_title()
@@ -284,18 +285,17 @@ def test_figure_is_fig_3_with_commands_on_a_second_axis() -> None:
 
 
 def test_png_of_no_lap_is_still_written(tmp_path: Path) -> None:
-    path = LapStatistics().write_png(tmp_path / "stats.png")
+    path = save_figure(statistics_figure(LapStatistics()), tmp_path / "stats.png")
     assert cv2.imread(str(path)) is not None
 
 
-def test_statistics_import_neither_pyplot_nor_the_simulator() -> None:
+def test_statistics_import_neither_matplotlib_nor_the_pose_side() -> None:
     code = (
         "POSE_SIDE = tuple('viewatlas.' + p for p in ('world', 'truth', 'runs', 'drawing'))\n"
         "import sys\n"
         "from viewatlas.learning.statistics import LapStatistics\n"
-        "LapStatistics().figure()\n"
-        "print(sorted(m for m in sys.modules if m == 'matplotlib.pyplot' "
-        "or m.startswith(POSE_SIDE)))\n"
+        "LapStatistics().to_dict()\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('matplotlib', *POSE_SIDE))))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
