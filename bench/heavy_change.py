@@ -137,7 +137,7 @@ def visibility_events(
     the ray to it is not blocked before it. ``events[k]`` holds the corners seen from view
     ``k - 1`` or ``k`` but not both, among those inside the field of view in both: they appeared
     from behind an object or vanished behind one (an occlusion or inflection ray crossed,
-    DESIGN.md section 7), not at the field-of-view edge.
+    docs/heavy_change.md), not at the field-of-view edge.
     """
     corners = np.array(
         [[0.0, 0.0], [world.size, 0.0], [world.size, world.size], [0.0, world.size]]

@@ -9,7 +9,7 @@ On the paper world with the configured sensor (181 beams by default) and encoder
   ``rng_for(seed, "held-out")``), and times the training;
 * measures the memory's RMS turn (degrees) and move (fraction of the largest move) errors on
   the held-out pairs, and the share of pairs without an estimate; the baseline averages the
-  first-order per-object inverses of DESIGN.md section 6 (``d = -dr / cos b``,
+  first-order per-object inverses of ``docs/memory.md`` (``d = -dr / cos b``,
   ``turn = -db - (tan b / r) dr``) over the same kind of matches;
 * measures TR's acceptance on the held-out one-command pairs, on pairs whose second pose is
   moved 1 unit sideways (should pass) or 3 units (should not), and on pairs whose second pose
@@ -61,7 +61,7 @@ HEADING_BEYOND_DEG = 10.0
 
 
 def baseline_estimate(a: Code, b: Code, limits: CommandLimits) -> Command | None:
-    """The average of the first-order per-object inverses (DESIGN.md section 6).
+    """The average of the first-order per-object inverses (``docs/memory.md``).
 
     Objects of the same symbol are matched as mutual nearest neighbours within the bearing
     and range shifts one command can cause; each matched object with ``|cos b| > 0.3`` gives

@@ -1,7 +1,7 @@
 """The replay source ``carmen``: CARMEN laser logs, plain or gzip (slot ``replay``).
 
 It reads ``FLASER`` and ``ROBOTLASER1`` scans and ``ODOM`` lines, with the conventions of
-``../shared/data/README.md`` (the Radish and Freiburg logs):
+``tests/data/README.md`` and ``docs/replay.md`` (the Radish and Freiburg logs):
 
 - **Bearings.** ``FLASER`` carries no angles: its ``n`` readings span 180 degrees
   counter-clockwise from -90 degrees, either ``180 / n`` degrees apart (``half-open``: the

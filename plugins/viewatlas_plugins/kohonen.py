@@ -6,7 +6,7 @@ with its own impact into the estimate of the command. This impact is computed by
 of the vector of associative memory that corresponds to a distance to this particular object."
 
 Here the memory is learned from cause-and-effect pairs, never written down from the geometry
-(DESIGN.md section 6 is how its result is checked):
+(``docs/memory.md``: the geometry is how its result is checked):
 
 * **The forward memory, indexed by distance.** An object (a singular point) of view ``a`` at
   range ``r`` and bearing ``b`` shifts by ``(db, dr)`` in view ``b`` when the robot executes

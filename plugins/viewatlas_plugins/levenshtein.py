@@ -3,7 +3,7 @@
 The paper (section 2.3) compares two codes, strings of singular points, by the Levenshtein
 distance: "If ... EP is empty then the strings are equivalent and there is no HC between
 corresponding views; otherwise a decision on occurrence of HC is taken by a deeper analysis of
-EP". This plugin is that deeper analysis (DESIGN.md sections 7 and 12, ``docs/heavy_change.md``):
+EP". This plugin is that deeper analysis (``docs/heavy_change.md``):
 
 1. **The EP.** :func:`rapidfuzz.distance.Levenshtein.opcodes` aligns the two symbol strings.
 2. **Descriptor veto.** An aligned pair of equal letters is a match only when its descriptors

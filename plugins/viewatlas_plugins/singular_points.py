@@ -113,8 +113,8 @@ class SingularPointsOptions:
             neighbouring faces that turn less are merged.
         min_face_beams: the beam intervals each face of a vertex needs. Where two split points
             are closer than that (the corner lies between two beams and both were marked),
-            the one standing out more is kept: dropping both lost the vertex (DESIGN.md
-            section 12).
+            the one standing out more is kept: dropping both lost the vertex
+            (``docs/encoder.md``).
         short_face_gain: lets a face at the end of a run (beside a step or a no-return) have
             a single beam interval when that beam lies off the other face's line by more
             than this many split tolerances; 0 (the default) disables it: on the paper loop
@@ -540,7 +540,7 @@ class SingularPoints:
             remove |= (short_left & at_start) | (short_right & at_end)
             # A short face between two vertices: the corner lies between two beams and line
             # splitting marked both. Keep the one standing out more; dropping both would
-            # lose the corner (DESIGN.md section 12).
+            # lose the corner (docs/encoder.md).
             pair = (short_right[:-1] & (rf[:-1] == lf[1:])).nonzero()[0]
             if pair.size:
                 remove[np.where(score[pair] < score[pair + 1], pair, pair + 1)] = True

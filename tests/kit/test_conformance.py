@@ -24,6 +24,7 @@ from paths import ROOT
 from viewatlas.core.errors import PluginError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.slots import SLOTS
 from viewatlas.host import PluginHost
 from viewatlas.testing import (
     ConformanceError,
@@ -418,3 +419,29 @@ def test_plugin_guide_shows_the_example_plugin_as_it_is() -> None:
     ):
         text = (EXAMPLE / path).read_text()
         assert f"\n{text}```" in guide, f"docs/plugins.md does not show {path} as it is"
+
+
+# -- contract and quality checks ---------------------------------------------------------------
+
+
+def test_a_plugin_failing_only_a_quality_check_keeps_its_contract() -> None:
+    report = check_plugin(broken("memory_blind"))
+    failed = [(r.check, r.kind) for r in report.failed]
+    assert failed == [("check_memory_held_out_accuracy", "quality")]
+    assert not report.ok and report.contract_ok
+    assert report.summary().endswith("1 failed (1 of them quality), 0 skipped")
+
+
+def test_a_contract_failure_is_not_a_quality_one() -> None:
+    report = check_plugin(broken("memory_unseeded"))
+    assert [r.kind for r in report.failed] == ["contract"]
+    assert not report.contract_ok
+
+
+def test_every_quality_check_is_declared_as_such() -> None:
+    quality = sorted(c.name for slot in SLOTS for c in kit.slot_checks(slot) if c.kind == "quality")
+    assert quality == [
+        "check_encoder_stable_under_tiny_noise",
+        "check_heavy_change_uses_the_prescription",
+        "check_memory_held_out_accuracy",
+    ]

@@ -1,4 +1,4 @@
-"""The GT-model {G, T} over a learned atlas (paper, section 2.1; DESIGN.md §8).
+"""The GT-model {G, T} over a learned atlas (paper, section 2.1; ``docs/navigation.md``).
 
 G is the view graph: RVs as nodes, the command transitions recorded while learning as edges
 weighted by their number of commands. T is the geography over G: its source is the root

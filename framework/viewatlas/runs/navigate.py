@@ -5,7 +5,7 @@ places the robot near the start RV's true pose (a small random offset) and lets 
 :class:`~viewatlas.learning.navigation.Navigator` drive with views only, within a step budget
 of three times the command count of the route from the start RV. A trial succeeds when the
 robot's true pose ends within 0.06 L and 15 degrees of a goal RV's true pose. SPL weights each
-success by the shortest collision-free path length over the path driven (DESIGN.md §9).
+success by the shortest collision-free path length over the path driven (``docs/navigation.md``).
 """
 
 from __future__ import annotations

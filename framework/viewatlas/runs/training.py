@@ -6,7 +6,7 @@ of views}" before learning the geography. :func:`collect_pairs` makes such pairs
 session's world: a random collision-free pose, a random command within the limits executed
 from it, and the codes of the views before and after (the session's sensor, with its own
 noise, and the run's encoder). :func:`memory_error` measures a trained memory on held-out
-pairs as DESIGN.md section 9 states it: the RMS error of the estimated turn (degrees) and move
+pairs as ``docs/memory.md`` states it: the RMS error of the estimated turn (degrees) and move
 (fraction of the largest move).
 
 Only the pose sampling happens here; the memory itself sees codes and commands, never a pose.
@@ -33,7 +33,7 @@ _BATCH = 256
 
 @dataclass(frozen=True, slots=True)
 class MemoryErrorReport:
-    """A memory's error on held-out pairs (DESIGN.md section 9, "memory error").
+    """A memory's error on held-out pairs (``docs/memory.md``, "memory error").
 
     Attributes:
         rmse_turn_deg: RMS error of the estimated turn, degrees, over the pairs with an

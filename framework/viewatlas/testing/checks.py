@@ -22,7 +22,7 @@ import inspect
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 import pluggy
 from rapidfuzz import process
@@ -308,6 +308,9 @@ PLUGIN_CHECKS: tuple[Callable[[object], None], ...] = (check_hookimpls, check_re
 # -- the catalogue of slot checks ---------------------------------------------------------------
 
 
+CheckKind = Literal["contract", "quality"]
+"""A contract check (a run needs it to hold) or a quality check (how well a plugin works)."""
+
 SlotRunner = Callable[[Implementation, "World | None"], None]
 """How the kit runs a slot check: on an implementation, in a world (``None``: the default)."""
 
@@ -322,6 +325,10 @@ class SlotCheck:
         run: runs it as ``run(implementation, world)``; raises :class:`ConformanceError`.
         requires: capabilities the implementation must declare for the check to apply.
         gate: when it fails, the later checks of the implementation are skipped.
+        kind: ``"contract"``: what every implementation must do for a run to work (types,
+            determinism, inputs left unchanged); ``"quality"``: how well it does its job
+            (accuracy on held-out pairs, stability under noise), which a plugin may fail
+            knowingly, declared as an expected failure.
     """
 
     slot: str
@@ -329,6 +336,7 @@ class SlotCheck:
     run: SlotRunner
     requires: frozenset[str] = frozenset()
     gate: bool = False
+    kind: CheckKind = "contract"
 
     def skip_reason(self, impl: Implementation) -> str | None:
         """Why the check does not apply to ``impl``, or ``None`` when it does."""
@@ -356,7 +364,12 @@ _R = TypeVar("_R", bound=SlotRunner)
 
 
 def slot_check(
-    slot: str, name: str, *, requires: Iterable[str] = (), gate: bool = False
+    slot: str,
+    name: str,
+    *,
+    requires: Iterable[str] = (),
+    gate: bool = False,
+    kind: CheckKind = "contract",
 ) -> Callable[[_R], _R]:
     """Register the decorated ``run(implementation, world)`` as the check ``name`` of ``slot``.
 
@@ -365,6 +378,7 @@ def slot_check(
         name: the check's name, that of the public ``check_*`` function the runner calls.
         requires: capabilities the implementation must declare for it to apply.
         gate: skip the implementation's later checks when this one fails.
+        kind: ``"contract"`` or ``"quality"`` (:class:`SlotCheck`).
     """
     if slot not in SLOT_CHECKS:
         raise ValueError(f"no slot named {slot!r}")
@@ -372,7 +386,7 @@ def slot_check(
     def register(run: _R) -> _R:
         checks = SLOT_CHECKS[slot]
         checks[:] = [c for c in checks if c.name != name]
-        checks.append(SlotCheck(slot, name, run, frozenset(requires), gate))
+        checks.append(SlotCheck(slot, name, run, frozenset(requires), gate, kind))
         return run
 
     return register
@@ -418,6 +432,7 @@ __all__ = [
     "PLUGIN_CHECKS",
     "SLOT_CHECKS",
     "SLOT_CHECK_MODULES",
+    "CheckKind",
     "ConformanceError",
     "SlotCheck",
     "check_capabilities",

@@ -29,7 +29,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
 from viewatlas.world.world import World
 
@@ -507,11 +507,11 @@ def check_encoder_seed_independent(
 _OneEncoderCheck = Callable[[Any, Sequence[View] | None], None]
 
 
-def _register_built(check: _OneEncoderCheck) -> None:
+def _register_built(check: _OneEncoderCheck, *, kind: CheckKind = "contract") -> None:
     def run(impl: Implementation, world: World | None) -> None:
         check(make_encoder(impl), encoder_views(world))
 
-    slot_check("view_encoder", check.__name__)(run)
+    slot_check("view_encoder", check.__name__, kind=kind)(run)
 
 
 def _register_building(
@@ -527,7 +527,7 @@ _register_building(check_encoder_builds, gate=True)
 _register_built(check_encoder_code_shape_and_dtype)
 _register_built(check_encoder_scan_order)
 _register_built(check_encoder_repeatable)
-_register_built(check_encoder_stable_under_tiny_noise)
+_register_built(check_encoder_stable_under_tiny_noise, kind="quality")
 _register_built(check_encoder_handles_no_returns)
 _register_built(check_encoder_does_not_mutate_view)
 _register_building(check_encoder_deterministic)

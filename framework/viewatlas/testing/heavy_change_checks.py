@@ -41,7 +41,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 from viewatlas.world.world import World
 
 HeavyChangeSource = Implementation | Callable[..., Any]
@@ -453,8 +453,8 @@ def check_heavy_change_uses_the_prescription(
 
     Two pairs with the same Levenshtein distance (2): a near block ahead (range 5) that
     vanishes, and the same block far away (range 120) that vanishes. A near object vanishing
-    must score more than a far one (DESIGN.md section 7: "far objects cost little, and near
-    objects appearing or vanishing cost most").
+    must score more than a far one (``docs/heavy_change.md``: far objects cost little, near
+    objects appearing or vanishing cost most).
 
     Raises:
         ConformanceError: the far pair scores as much as the near one, or more.
@@ -615,11 +615,13 @@ def check_heavy_change_deterministic(
 _OneTestCheck = Callable[[Any, Sequence[Code] | None], None]
 
 
-def _register_built(check: _OneTestCheck, *, requires: tuple[str, ...] = ()) -> None:
+def _register_built(
+    check: _OneTestCheck, *, requires: tuple[str, ...] = (), kind: CheckKind = "contract"
+) -> None:
     def run(impl: Implementation, world: World | None) -> None:
         check(make_heavy_change(impl), None)
 
-    slot_check("heavy_change", check.__name__, requires=requires)(run)
+    slot_check("heavy_change", check.__name__, requires=requires, kind=kind)(run)
 
 
 def _register_building(check: Callable[..., None], *, gate: bool = False) -> None:
@@ -634,7 +636,7 @@ _register_built(check_heavy_change_result_types)
 _register_built(check_heavy_change_self_is_not_heavy)
 _register_built(check_heavy_change_symmetric, requires=("symmetric",))
 _register_built(check_heavy_change_many_matches_single)
-_register_built(check_heavy_change_uses_the_prescription)
+_register_built(check_heavy_change_uses_the_prescription, kind="quality")
 _register_built(check_heavy_change_decision_follows_score)
 _register_built(check_heavy_change_does_not_mutate)
 _register_building(check_heavy_change_deterministic)

@@ -13,7 +13,7 @@ from a pose as a code whose descriptors are the landmarks' bearings and ranges (
 ``BEARING`` and ``RANGE``), in scan order, inside the field of view, and whose outline (for
 memories that match views by their geometry) is the landmarks and fixed points on the walls of
 the square field in view, in the robot frame. The robot executes
-"turn, then move ahead" exactly, as DESIGN.md section 6 states it: a landmark at range ``r``
+"turn, then move ahead" exactly, as ``docs/memory.md`` states it: a landmark at range ``r``
 and bearing ``b`` is then seen at ``r' = sqrt(r^2 + d^2 - 2 r d cos b1)`` and
 ``b' = b1 + atan2(d sin b1, r - d cos b1)`` with ``b1 = b - turn``.
 """
@@ -48,7 +48,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 
 MemorySource = Implementation | Callable[..., Any]
 """A registered inverse-memory implementation, or a bare factory ``factory(options, context)``."""
@@ -611,17 +611,19 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
 # -- the catalogue ---------------------------------------------------------------------------
 
 
-def _register(check: Callable[[MemorySource], None], *, gate: bool = False) -> None:
+def _register(
+    check: Callable[[MemorySource], None], *, gate: bool = False, kind: CheckKind = "contract"
+) -> None:
     def run(impl: Implementation, world: object) -> None:
         check(impl)
 
-    slot_check("inverse_memory", check.__name__, gate=gate)(run)
+    slot_check("inverse_memory", check.__name__, gate=gate, kind=kind)(run)
 
 
 _register(check_memory_builds, gate=True)
 _register(check_memory_deterministic)
 _register(check_memory_zero_command)
-_register(check_memory_held_out_accuracy)
+_register(check_memory_held_out_accuracy, kind="quality")
 _register(check_memory_state_round_trip)
 _register(check_memory_does_not_mutate)
 _register(check_memory_reachability)

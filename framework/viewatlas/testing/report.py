@@ -17,6 +17,7 @@ from viewatlas.core.registry import Implementation, unknown_name_message
 from viewatlas.core.slots import SLOTS
 from viewatlas.testing.checks import (
     PLUGIN_CHECKS,
+    CheckKind,
     ConformanceError,
     SlotCheck,
     plugin_label,
@@ -40,12 +41,15 @@ class CheckResult:
         check: the check's name (a ``check_*`` function).
         status: ``"passed"``, ``"failed"`` or ``"skipped"``.
         message: why it failed or was skipped; empty when it passed.
+        kind: ``"contract"`` or ``"quality"``: whether a run needs the check to hold, or it
+            measures how well the plugin works (:class:`~viewatlas.testing.checks.SlotCheck`).
     """
 
     subject: str
     check: str
     status: Status
     message: str = ""
+    kind: CheckKind = "contract"
 
     @property
     def id(self) -> str:
@@ -97,10 +101,18 @@ class CheckReport:
                 return r
         raise KeyError(check)
 
+    @property
+    def contract_ok(self) -> bool:
+        """Whether every contract check held (quality checks aside)."""
+        return not any(r.kind == "contract" for r in self.failed)
+
     def summary(self) -> str:
-        """One line: how many checks passed, failed and were skipped."""
+        """One line: how many checks passed, failed and were skipped (and how many of the
+        failures are quality checks)."""
+        quality = sum(r.kind == "quality" for r in self.failed)
+        of_them = f" ({quality} of them quality)" if quality else ""
         return (
-            f"{self.plugin}: {len(self.passed)} passed, {len(self.failed)} failed, "
+            f"{self.plugin}: {len(self.passed)} passed, {len(self.failed)} failed{of_them}, "
             f"{len(self.skipped)} skipped"
         )
 
@@ -190,6 +202,11 @@ class PlannedCheck:
         """A readable id such as ``"range1d-check_sensor_bearings_increasing"``."""
         return f"{self.subject.split(':', 1)[-1]}-{self.name}"
 
+    @property
+    def kind(self) -> CheckKind:
+        """``"contract"``, or ``"quality"`` for a quality check of a slot."""
+        return "contract" if self.slot_check is None else self.slot_check.kind
+
 
 def plan_checks(target: PluginTarget) -> list[PlannedCheck]:
     """Every check ``target`` is subject to, in order, with the reason for any skip.
@@ -266,20 +283,28 @@ def check_plugin(
     for planned in plan_checks(target):
         reason = planned.skip or gated.get(planned.subject)
         if reason is not None:
-            report.results.append(CheckResult(planned.subject, planned.name, "skipped", reason))
+            report.results.append(
+                CheckResult(planned.subject, planned.name, "skipped", reason, planned.kind)
+            )
             continue
         try:
             run_planned(planned, target, world)
         except ConformanceError as exc:
-            report.results.append(CheckResult(planned.subject, planned.name, "failed", str(exc)))
+            report.results.append(
+                CheckResult(planned.subject, planned.name, "failed", str(exc), planned.kind)
+            )
             if planned.slot_check is not None and planned.slot_check.gate:
                 gated[planned.subject] = f"{planned.name} failed"
             continue
         except Exception as exc:  # the plugin made the check itself fail: report, go on
             message = f"the check raised {type(exc).__name__}: {exc}"
-            report.results.append(CheckResult(planned.subject, planned.name, "failed", message))
+            report.results.append(
+                CheckResult(planned.subject, planned.name, "failed", message, planned.kind)
+            )
             continue
-        report.results.append(CheckResult(planned.subject, planned.name, "passed"))
+        report.results.append(
+            CheckResult(planned.subject, planned.name, "passed", "", planned.kind)
+        )
     return report
 
 
@@ -306,6 +331,8 @@ def run_cli(name: str, out: TextIO, *, host: PluginHost | None = None) -> int:
     report = check_plugin(name, host=host)
     for r in report:
         line = f"{_WORDS[r.status]} {r.subject} {r.check}"
+        if r.kind == "quality":
+            line += " (quality)"
         out.write(f"{line}: {r.message}\n" if r.message else f"{line}\n")
     out.write(report.summary() + "\n")
     return 0 if report.ok else 1

@@ -1,4 +1,5 @@
-"""The ground-truth evaluator: the learner's events against the true poses (DESIGN.md §9).
+"""The ground-truth evaluator: the learner's events against the true poses (the measures of
+``docs/learning.md``).
 
 It sits on the simulator side: it records the true pose at which each view of the flow was
 read and the learner's signals (which carry steps and ids, never poses), and measures
@@ -36,7 +37,7 @@ class Thresholds:
     def for_world(
         cls, size: float, fraction: float = 0.06, heading_deg: float = 15.0
     ) -> Thresholds:
-        """DESIGN.md §9: 0.06 L and 15 degrees."""
+        """The same place: within 0.06 L and 15 degrees (``docs/learning.md``)."""
         return cls(fraction * size, math.radians(heading_deg))
 
 

@@ -1,4 +1,4 @@
-"""The inverse memory ``kohonen`` on exact geometry (DESIGN.md section 6), its test on
+"""The inverse memory ``kohonen`` on exact geometry (``docs/memory.md``), its test on
 reachability, its model state, and the kit's memory checks (passing the default, rejecting each
 broken memory of tests/broken_plugins with its message)."""
 

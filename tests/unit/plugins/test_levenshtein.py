@@ -367,7 +367,7 @@ def test_on_a_lap_of_the_paper_world_heavy_changes_are_few_and_at_real_changes()
         codes.append(encoder.encode(session.step(command)[1]))
     results = [test.compare(a, b) for a, b in itertools.pairwise(codes)]
     heavy = [r for r in results if r.heavy]
-    # DESIGN.md section 12: a first attempt called 40 % of neighbouring pairs heavy.
+    # docs/heavy_change.md: a first attempt called 40 % of neighbouring pairs heavy.
     assert 2 <= len(heavy) <= 0.15 * len(results)
     assert all(r.prescription for r in heavy)
     batch = test.compare_many(codes[0], codes)
