@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated
 
 import cv2
 import numpy as np
@@ -53,6 +54,7 @@ from viewatlas.core.contracts import View, ViewBatch
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import finite, integer, rule, validate_options
 from viewatlas.world.camera import (
     FLOOR_COLOUR,
     SKY_COLOUR,
@@ -66,6 +68,31 @@ from viewatlas.world.protocols import SensorContext, SensorInfo
 
 _WHERE = "sensor 'camera-cv'"
 _KERNEL = np.ones((3, 1), dtype=np.uint8)
+
+
+# The rules of the options (module constants: an annotation is evaluated in its class's
+# namespace, where a lambda would not see this module's names).
+_HFOV = rule("in (0, 180) degrees", lambda v: finite(v) and 0.0 < v < 180.0)
+_VFOV = rule("in (0, 180) degrees, or 0 for square pixels", lambda v: finite(v) and 0 <= v < 180)
+_CAMERA_HEIGHT = rule(
+    "a finite number >= 0 (0 means 0.4 * wall height)", lambda v: finite(v) and v >= 0
+)
+_BEAMS = rule(
+    "an integer (0 means one beam per column)",
+    lambda v: isinstance(v, int) and not isinstance(v, bool),
+)
+_PIXEL_NOISE = rule("a finite number >= 0 (grey levels)", lambda v: finite(v) and v >= 0)
+_COLOUR = rule(
+    "a list of three integers in 0-255 (red, green, blue)",
+    lambda v: (
+        isinstance(v, list | tuple)
+        and len(v) == 3
+        and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in v)
+    ),
+)
+_MAX_RANGE = rule(
+    "a finite number >= 0 (0 means the world's diagonal)", lambda v: finite(v) and v >= 0
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,18 +116,18 @@ class CameraCVOptions:
         max_range: the largest range reported; ``0`` means the world's diagonal.
     """
 
-    width: int = 320
-    height: int = 240
-    hfov_deg: float = 160.0
-    vfov_deg: float = 120.0
-    camera_height: float = 0.0
-    beams: int = 181
-    pixel_noise: float = 0.0
-    supersample: int = 1
-    wall_colour: tuple[int, int, int] | list[int] = WALL_COLOUR
-    floor_colour: tuple[int, int, int] | list[int] = FLOOR_COLOUR
-    sky_colour: tuple[int, int, int] | list[int] = SKY_COLOUR
-    max_range: float = 0.0
+    width: Annotated[int, integer(2)] = 320
+    height: Annotated[int, integer(2)] = 240
+    hfov_deg: Annotated[float, _HFOV] = 160.0
+    vfov_deg: Annotated[float, _VFOV] = 120.0
+    camera_height: Annotated[float, _CAMERA_HEIGHT] = 0.0
+    beams: Annotated[int, _BEAMS] = 181
+    pixel_noise: Annotated[float, _PIXEL_NOISE] = 0.0
+    supersample: Annotated[int, integer(1)] = 1
+    wall_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = WALL_COLOUR
+    floor_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = FLOOR_COLOUR
+    sky_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = SKY_COLOUR
+    max_range: Annotated[float, _MAX_RANGE] = 0.0
 
 
 class CameraCV:
@@ -315,76 +342,32 @@ def _box(colour: tuple[int, int, int], threshold: float) -> tuple[NDArray[np.uin
     return low, high
 
 
-def _colour(name: str, value: object) -> tuple[int, int, int]:
-    """An RGB option as a tuple of three ints in 0-255, or a :class:`ConfigError`."""
-    ok = (
-        isinstance(value, (list, tuple))
-        and len(value) == 3
-        and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in value)
-    )
-    if not ok:
-        raise ConfigError(
-            f"{_WHERE}: option {name!r} must be a list of three integers in 0-255 (red, green, "
-            f"blue), not {value!r}."
-        )
-    assert isinstance(value, (list, tuple))
-    return (int(value[0]), int(value[1]), int(value[2]))
-
-
 def _validate(
     options: CameraCVOptions, wall_height: float, camera_height: float
 ) -> tuple[tuple[int, int, int], tuple[int, int, int], tuple[int, int, int]]:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range; return
-    the wall, floor and sky colours as tuples."""
-
-    def bad(name: str, rule: str, value: object) -> ConfigError:
-        return ConfigError(f"{_WHERE}: option {name!r} must be {rule}, not {value!r}.")
-
-    def positive_int(name: str, value: object, low: int) -> None:
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise bad(name, f"an integer >= {low}", value)
-
-    positive_int("width", options.width, 2)
-    positive_int("height", options.height, 2)
-    if not (
-        isinstance(options.hfov_deg, (int, float))
-        and math.isfinite(options.hfov_deg)
-        and 0.0 < options.hfov_deg < 180.0
-    ):
-        raise bad("hfov_deg", "in (0, 180) degrees", options.hfov_deg)
-    if not (
-        isinstance(options.vfov_deg, (int, float))
-        and math.isfinite(options.vfov_deg)
-        and 0.0 <= options.vfov_deg < 180.0
-    ):
-        raise bad("vfov_deg", "in (0, 180) degrees, or 0 for square pixels", options.vfov_deg)
-    if not (math.isfinite(options.camera_height) and options.camera_height >= 0.0):
-        raise bad(
-            "camera_height",
-            "a finite number >= 0 (0 means 0.4 * wall height)",
-            options.camera_height,
-        )
+    """Raise :class:`ConfigError` with one sentence for the first option out of range (the
+    rules its fields declare, then the relations between options and the world); return the
+    wall, floor and sky colours as tuples."""
+    validate_options(options, _WHERE)
     if camera_height >= wall_height:
         raise ConfigError(
             f"{_WHERE}: option 'camera_height' ({camera_height:g}) must be below the wall "
             f"height ({wall_height:g}): a camera at or above the walls sees no wall top edge."
         )
-    if isinstance(options.beams, bool) or not isinstance(options.beams, int):
-        raise bad("beams", "an integer (0 means one beam per column)", options.beams)
     if options.beams != 0 and not 2 <= options.beams <= options.width:
-        raise bad("beams", f"0 or an integer in [2, width = {options.width}]", options.beams)
-    if not (math.isfinite(options.pixel_noise) and options.pixel_noise >= 0.0):
-        raise bad("pixel_noise", "a finite number >= 0 (grey levels)", options.pixel_noise)
-    positive_int("supersample", options.supersample, 1)
-    if not (math.isfinite(options.max_range) and options.max_range >= 0.0):
-        raise bad(
-            "max_range", "a finite number >= 0 (0 means the world's diagonal)", options.max_range
+        raise ConfigError(
+            f"{_WHERE}: option 'beams' must be 0 or an integer in [2, width = {options.width}], "
+            f"not {options.beams!r}."
         )
     return (
-        _colour("wall_colour", options.wall_colour),
-        _colour("floor_colour", options.floor_colour),
-        _colour("sky_colour", options.sky_colour),
+        _rgb(options.wall_colour),
+        _rgb(options.floor_colour),
+        _rgb(options.sky_colour),
     )
+
+
+def _rgb(value: tuple[int, int, int] | list[int]) -> tuple[int, int, int]:
+    return (int(value[0]), int(value[1]), int(value[2]))
 
 
 @hookimpl

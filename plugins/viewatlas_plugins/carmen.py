@@ -40,17 +40,17 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Literal, TextIO
+from typing import Annotated, ClassVar, Literal, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import View
-from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import PositiveOption, rule, validate_options
 from viewatlas.world.log_checks import (
     BEAM_PAIRS,
     BeamEvidence,
@@ -73,6 +73,12 @@ EVIDENCE_MAX_SCANS = 2000
 :data:`~viewatlas.world.log_checks.BEAM_PAIRS` pairs of scans its evidence needs."""
 
 
+# (a rule is a module constant: an annotation is evaluated in its class's namespace)
+_CONVENTION = rule(
+    "'auto', 'half-open' or 'both-ends'", lambda v: v in ("auto", "half-open", "both-ends")
+)
+
+
 @dataclass(frozen=True, slots=True)
 class CarmenOptions:
     """The options of ``carmen`` (the ``[replay]`` table when ``use = "carmen"``).
@@ -86,8 +92,8 @@ class CarmenOptions:
             pairs of scans agree best, the other one only on clear evidence.
     """
 
-    max_range: float = 40.0
-    flaser_convention: FlaserConvention = "auto"
+    max_range: PositiveOption = 40.0
+    flaser_convention: Annotated[FlaserConvention, _CONVENTION] = "auto"
 
 
 def no_returns(readings: NDArray[np.float64], max_range: float) -> NDArray[np.float64]:
@@ -284,13 +290,7 @@ class CarmenLog:
     capabilities: ClassVar[tuple[str, ...]] = ("sample",)
 
     def __init__(self, options: CarmenOptions, context: ReplayContext) -> None:
-        if require_non_negative("replay 'carmen'", "max_range", options.max_range) == 0:
-            raise ConfigError("replay 'carmen': option 'max_range' must be > 0, not 0.")
-        if options.flaser_convention not in ("auto", *FLASER_CONVENTIONS):
-            raise ConfigError(
-                "replay 'carmen': option 'flaser_convention' must be 'auto', 'half-open' or "
-                f"'both-ends', not {options.flaser_convention!r}."
-            )
+        validate_options(options, "replay 'carmen'")
         self.options = options
         self.path = Path(context.path)
         self.skip_bad = context.skip_bad

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +48,7 @@ from viewatlas.core.contracts import BEARING, Candidates, Code, LoopFilterContex
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import FlagOption, finite, integer, rule, validate_options
 
 _TAU = 2.0 * math.pi
 
@@ -63,16 +64,10 @@ def _where(name: str) -> str:
     return f"loop_filters {name!r}"
 
 
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _bad(name: str, option: str, rule: str, value: object) -> ConfigError:
-    return ConfigError(f"{_where(name)}: option {option!r} must be {rule}, not {value!r}.")
+# The rules of the options (module constants: an annotation is evaluated in its class's
+# namespace, where a lambda would not see this module's names).
+_SPAN = rule("a number of degrees in [0, 360]", lambda v: finite(v) and 0.0 <= v <= 360.0)
+_LIMIT = rule("a number of degrees in (0, 180]", lambda v: finite(v) and 0.0 < v <= 180.0)
 
 
 # -- uniformity ------------------------------------------------------------------------------
@@ -92,19 +87,9 @@ class UniformityOptions:
         min_bearing_span_deg: the narrowest spread of bearings, degrees, of a reliable code.
     """
 
-    min_symbols: int = 3
-    min_kinds: int = 2
-    min_bearing_span_deg: float = 20.0
-
-
-def _check_uniformity(options: UniformityOptions) -> None:
-    if not _is_int(options.min_symbols) or options.min_symbols < 0:
-        raise _bad("uniformity", "min_symbols", "an integer >= 0", options.min_symbols)
-    if not _is_int(options.min_kinds) or options.min_kinds < 0:
-        raise _bad("uniformity", "min_kinds", "an integer >= 0", options.min_kinds)
-    span = options.min_bearing_span_deg
-    if not _is_number(span) or not 0.0 <= span <= 360.0:
-        raise _bad("uniformity", "min_bearing_span_deg", "a number of degrees in [0, 360]", span)
+    min_symbols: Annotated[int, integer(0)] = 3
+    min_kinds: Annotated[int, integer(0)] = 2
+    min_bearing_span_deg: Annotated[float, _SPAN] = 20.0
 
 
 def bearing_span(code: Code) -> float:
@@ -149,7 +134,7 @@ class Uniformity:
     capabilities: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: UniformityOptions, context: LoopFilterContext) -> None:
-        _check_uniformity(options)
+        validate_options(options, _where("uniformity"))
         self.options = options
         self._min_span = math.radians(options.min_bearing_span_deg)
         self._cache = np.full(0, -1, dtype=np.int8)  # by RV id: -1 unknown, 0 no, 1 reliable
@@ -196,7 +181,7 @@ class CompassOptions:
             view and a candidate it keeps.
     """
 
-    limit_deg: float = 20.0
+    limit_deg: Annotated[float, _LIMIT] = 20.0
 
 
 class CompassFilter:
@@ -219,11 +204,9 @@ class CompassFilter:
     capabilities: ClassVar[tuple[str, ...]] = ("needs-compass", "heading-filter")
 
     def __init__(self, options: CompassOptions, context: LoopFilterContext) -> None:
-        limit = options.limit_deg
-        if not _is_number(limit) or not 0.0 < limit <= 180.0:
-            raise _bad("compass", "limit_deg", "a number of degrees in (0, 180]", limit)
+        validate_options(options, _where("compass"))
         self.options = options
-        self._limit = math.radians(limit)
+        self._limit = math.radians(options.limit_deg)
 
     def select(self, current: Code, current_step: int, candidates: Candidates) -> NDArray[np.intp]:
         """The positions of the candidates within ``limit_deg`` of the current heading.
@@ -261,8 +244,8 @@ class SupervisorOptions:
         always_ask: ask about a single candidate too, not only when several remain.
     """
 
-    max_calls_per_search: int = 5
-    always_ask: bool = False
+    max_calls_per_search: Annotated[int, integer(1)] = 5
+    always_ask: FlagOption = False
 
 
 class Supervisor:
@@ -294,15 +277,7 @@ class Supervisor:
     """How many times the oracle was called, over the run."""
 
     def __init__(self, options: SupervisorOptions, context: LoopFilterContext) -> None:
-        if not _is_int(options.max_calls_per_search) or options.max_calls_per_search < 1:
-            raise _bad(
-                "supervisor",
-                "max_calls_per_search",
-                "an integer >= 1",
-                options.max_calls_per_search,
-            )
-        if not isinstance(options.always_ask, bool):
-            raise _bad("supervisor", "always_ask", "true or false", options.always_ask)
+        validate_options(options, _where("supervisor"))
         if context.oracle is None:
             raise ConfigError(
                 f"{_where('supervisor')} needs the simulator's oracle; it cannot run on "

@@ -18,16 +18,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.atomic import atomic_path
-from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import FlagOption, rule, validate_options
 from viewatlas.world.events import StepDone, ViewSensed
 from viewatlas.world.pose import Pose
 
@@ -40,6 +40,12 @@ if TYPE_CHECKING:
 # plugin host (for `viewatlas atlas`, `route`, `check-plugin`) never loads matplotlib.
 
 
+# (a rule is a module constant: an annotation is evaluated in its class's namespace)
+_DPI = rule(
+    "a positive integer", lambda v: isinstance(v, int) and not isinstance(v, bool) and v > 0
+)
+
+
 @dataclass(frozen=True, slots=True)
 class ImagesOptions:
     """The options of the ``images`` observer (``[observers.images]`` in the config).
@@ -50,9 +56,9 @@ class ImagesOptions:
         trajectory: whether the supervisor's view draws the trajectory driven.
     """
 
-    dpi: int = 120
-    beams: bool = True
-    trajectory: bool = True
+    dpi: Annotated[int, _DPI] = 120
+    beams: FlagOption = True
+    trajectory: FlagOption = True
 
 
 class Images:
@@ -68,10 +74,7 @@ class Images:
     """
 
     def __init__(self, options: ImagesOptions, context: object) -> None:
-        if isinstance(options.dpi, bool) or not isinstance(options.dpi, int) or options.dpi <= 0:
-            raise ConfigError(
-                f"observer 'images': option 'dpi' must be a positive integer, not {options.dpi!r}."
-            )
+        validate_options(options, "observers 'images'")
         self.options = options
         self._session: Session | None = None
         self._trajectory: list[tuple[float, float, float]] = []

@@ -46,11 +46,10 @@ shift gives no command (equal codes are answered at once).
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,10 +64,11 @@ from viewatlas.core.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.core.errors import ConfigError, UserError
+from viewatlas.core.errors import UserError
 from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import FINITE, Fraction, integer, rule, validate_options
 
 _WHERE = "inverse_memory 'kohonen'"
 
@@ -84,6 +84,21 @@ DEFAULT_RANGE_BINS: tuple[float, ...] = tuple(round(0.5 * 1.35**k, 4) for k in r
 _F = len(FEATURES)
 _TINY = 1e-300
 FloatArray = NDArray[np.float64]
+
+
+# Rules are module constants: an annotation is evaluated in the class's namespace, where a
+# lambda would not see this module's names.
+_INCREASING = rule(
+    "at least two positive, strictly increasing numbers",
+    lambda v: (
+        isinstance(v, tuple)
+        and len(v) >= 2
+        and all(type(b) in (int, float) and math.isfinite(b) and b > 0 for b in v)
+        and list(v) == sorted(set(v))
+    ),
+)
+_Positive = Annotated[float, rule("a finite number > 0", lambda v: v > 0), FINITE]
+_NonNegative = Annotated[float, rule("a finite number >= 0", lambda v: v >= 0), FINITE]
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,56 +129,17 @@ class KohonenOptions:
             do not tell it from a turn.
     """
 
-    range_bins: tuple[float, ...] = DEFAULT_RANGE_BINS
-    ridge: float = 1e-6
-    min_matches: int = 2
-    bearing_margin_deg: float = 2.0
-    range_margin: float = 0.05
-    rematch_sigmas: float = 4.0
-    robust_rounds: int = 2
-    residual_threshold: float = 0.04
-    limit_tolerance: float = 0.1
-    min_match_fraction: float = 0.0
-    sideways_tolerance: float = 0.5
-
-
-def _validate(options: KohonenOptions) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-
-    def bad(name: str, rule: str, value: object) -> ConfigError:
-        return ConfigError(f"{_WHERE}: option {name!r} must be {rule}, not {value!r}.")
-
-    bins = options.range_bins
-    if (
-        not isinstance(bins, tuple)
-        or len(bins) < 2
-        or not all(isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in bins)
-        or any(b >= c for b, c in itertools.pairwise(bins))
-    ):
-        raise bad("range_bins", "at least two positive, strictly increasing numbers", bins)
-
-    def positive(name: str, value: float, *, zero: bool = False) -> None:
-        ok = isinstance(value, int | float) and math.isfinite(value)
-        ok = ok and (value >= 0.0 if zero else value > 0.0)
-        if not ok:
-            raise bad(name, "a finite number >= 0" if zero else "a finite number > 0", value)
-
-    positive("ridge", options.ridge)
-    positive("bearing_margin_deg", options.bearing_margin_deg, zero=True)
-    positive("range_margin", options.range_margin, zero=True)
-    positive("rematch_sigmas", options.rematch_sigmas)
-    positive("residual_threshold", options.residual_threshold)
-    positive("limit_tolerance", options.limit_tolerance, zero=True)
-    positive("sideways_tolerance", options.sideways_tolerance)
-    for name, value, low in (
-        ("min_matches", options.min_matches, 2),
-        ("robust_rounds", options.robust_rounds, 0),
-    ):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise bad(name, f"an integer >= {low}", value)
-    fraction = options.min_match_fraction
-    if not (isinstance(fraction, int | float) and 0.0 <= fraction <= 1.0):
-        raise bad("min_match_fraction", "in [0, 1]", fraction)
+    range_bins: Annotated[tuple[float, ...], _INCREASING] = DEFAULT_RANGE_BINS
+    ridge: _Positive = 1e-6
+    min_matches: Annotated[int, integer(2)] = 2
+    bearing_margin_deg: _NonNegative = 2.0
+    range_margin: _NonNegative = 0.05
+    rematch_sigmas: _Positive = 4.0
+    robust_rounds: Annotated[int, integer(0)] = 2
+    residual_threshold: _Positive = 0.04
+    limit_tolerance: _NonNegative = 0.1
+    min_match_fraction: Fraction = 0.0
+    sideways_tolerance: _Positive = 0.5
 
 
 class _Objects:
@@ -305,7 +281,7 @@ class Kohonen:
     """How many codes' prepared objects the memory keeps (a reference view's are reused)."""
 
     def __init__(self, options: KohonenOptions, context: MemoryContext) -> None:
-        _validate(options)
+        validate_options(options, _WHERE)
         self.options = options
         self.limits = context.limits
         self.rng = context.rng

@@ -52,14 +52,13 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
-from typing import cast
+from dataclasses import dataclass
+from typing import Annotated, cast
 
 import numpy as np
 from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein as _Levenshtein
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
@@ -74,6 +73,16 @@ from viewatlas.core.contracts import (
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import (
+    FINITE,
+    FlagOption,
+    Fraction,
+    NonNegative,
+    PositiveOption,
+    Share,
+    rule,
+    validate_options,
+)
 
 _WHERE = "heavy_change 'levenshtein'"
 _TWO_PI = 2.0 * math.pi
@@ -101,6 +110,22 @@ _BOUND_SLACK = 1e-9
 
 Edit = tuple[str, int, int]
 """One edit operation ``(op, i, j)`` of a prescription."""
+
+
+# The rules of the options below (module constants: an annotation is evaluated in the class's
+# namespace, where a lambda would not see this module's names).
+_NOT_ZERO = rule("> 0 (0 would weigh far objects like near ones)", lambda v: v > 0)
+_VERTEX_COLUMN = rule(
+    "an integer >= -1 (-1: no vertex angles)", lambda v: type(v) is int and v >= -1
+)
+_FACE_COLUMNS = rule(
+    "two column numbers >= 0 or empty",
+    lambda v: (
+        isinstance(v, tuple | list)
+        and len(v) in (0, 2)
+        and all(type(c) is int and c >= 0 for c in v)
+    ),
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,63 +175,30 @@ class LevenshteinOptions:
         repair: whether leftover deletions and insertions are re-paired by descriptors.
     """
 
-    threshold: float = 1.5
-    motion_commands: float = 1.0
-    near_range: float = 0.0
-    range_power: float = 1.0
-    angle_weight: float = 0.5
-    angle_weak_deg: float = 25.0
-    angle_sharp_deg: float = 60.0
-    face_weak_deg: float = 2.0
-    face_full_deg: float = 8.0
-    angle_floor: float = 0.2
-    edge_margin_deg: float = 2.0
-    bearing_tol_deg: float = 2.0
-    range_tol_rel: float = 0.05
-    vertex_tol_deg: float = 30.0
-    vertex_angle_column: int = 4
-    face_columns: tuple[int, ...] = (5, 6)
-    compatible_replace: bool = True
-    repair: bool = True
+    threshold: NonNegative = 1.5
+    motion_commands: PositiveOption = 1.0
+    near_range: NonNegative = 0.0
+    range_power: Annotated[float, _NOT_ZERO, FINITE] = 1.0
+    angle_weight: NonNegative = 0.5
+    angle_weak_deg: NonNegative = 25.0
+    angle_sharp_deg: NonNegative = 60.0
+    face_weak_deg: NonNegative = 2.0
+    face_full_deg: NonNegative = 8.0
+    angle_floor: Fraction = 0.2
+    edge_margin_deg: NonNegative = 2.0
+    bearing_tol_deg: NonNegative = 2.0
+    range_tol_rel: Share = 0.05
+    vertex_tol_deg: NonNegative = 30.0
+    vertex_angle_column: Annotated[int, _VERTEX_COLUMN] = 4
+    face_columns: Annotated[tuple[int, ...], _FACE_COLUMNS] = (5, 6)
+    compatible_replace: FlagOption = True
+    repair: FlagOption = True
 
 
 def _validate(options: LevenshteinOptions) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-    for f in fields(options):
-        value = getattr(options, f.name)
-        if f.name in ("compatible_replace", "repair"):
-            if not isinstance(value, bool):
-                raise ConfigError(
-                    f"{_WHERE}: option {f.name!r} must be true or false, not {value!r}."
-                )
-            continue
-        if f.name == "face_columns":
-            if (
-                not isinstance(value, tuple | list)
-                or len(value) not in (0, 2)
-                or any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in value)
-            ):
-                raise ConfigError(
-                    f"{_WHERE}: option 'face_columns' must be two column numbers >= 0 or "
-                    f"empty, not {value!r}."
-                )
-            continue
-        if f.name == "vertex_angle_column":
-            if isinstance(value, bool) or not isinstance(value, int) or value < -1:
-                raise ConfigError(
-                    f"{_WHERE}: option 'vertex_angle_column' must be an integer >= -1 (-1: no "
-                    f"vertex angles), not {value!r}."
-                )
-            continue
-        require_non_negative(_WHERE, f.name, value)
-    if not options.range_tol_rel < 1.0:
-        raise ConfigError(
-            f"{_WHERE}: option 'range_tol_rel' must be below 1, not {options.range_tol_rel!r}."
-        )
-    if not options.angle_floor <= 1.0:
-        raise ConfigError(
-            f"{_WHERE}: option 'angle_floor' must be in [0, 1], not {options.angle_floor!r}."
-        )
+    """Raise :class:`ConfigError` with one sentence for the first option out of range: the
+    rules its fields declare, then the relations between options."""
+    validate_options(options, _WHERE)
     if not options.face_weak_deg < options.face_full_deg:
         raise ConfigError(
             f"{_WHERE}: option 'face_weak_deg' ({options.face_weak_deg!r}) must be below "
@@ -216,15 +208,6 @@ def _validate(options: LevenshteinOptions) -> None:
         raise ConfigError(
             f"{_WHERE}: option 'angle_weak_deg' ({options.angle_weak_deg!r}) must be below "
             f"'angle_sharp_deg' ({options.angle_sharp_deg!r})."
-        )
-    if options.motion_commands == 0:
-        raise ConfigError(
-            f"{_WHERE}: option 'motion_commands' must be > 0, not {options.motion_commands!r}."
-        )
-    if options.range_power == 0:
-        raise ConfigError(
-            f"{_WHERE}: option 'range_power' must be > 0 (0 would weigh far objects like near "
-            f"ones), not {options.range_power!r}."
         )
 
 

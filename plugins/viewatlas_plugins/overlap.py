@@ -46,16 +46,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import Code, ComponentContext, HeavyChange
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import (
+    NonNegative,
+    PositiveOption,
+    Share,
+    integer,
+    validate_options,
+)
 from viewatlas_plugins.alignment import align, outline, start_grid
 
 _WHERE = "heavy_change 'overlap'"
@@ -79,35 +86,15 @@ class OverlapOptions:
         min_points: views with fewer points are not aligned (all their points unexplained).
     """
 
-    threshold: float = 0.35
-    tolerance: float = 0.15
-    range_fraction: float = 0.01
-    near_range: float = 4.0
-    range_power: float = 1.0
-    motion_commands: float = 1.0
-    turn_step_deg: float = 10.0
-    iterations: int = 6
-    min_points: int = 12
-
-
-def _validate(options: OverlapOptions) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-    for f in fields(options):
-        value = getattr(options, f.name)
-        if f.name in ("iterations", "min_points"):
-            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 10_000:
-                raise ConfigError(
-                    f"{_WHERE}: option {f.name!r} must be an integer from 1 to 10000, "
-                    f"not {value!r}."
-                )
-            continue
-        require_non_negative(_WHERE, f.name, value)
-    if not options.turn_step_deg > 0 or not options.motion_commands > 0:
-        raise ConfigError(f"{_WHERE}: options 'turn_step_deg' and 'motion_commands' must be > 0.")
-    if not options.threshold < 1.0:
-        raise ConfigError(
-            f"{_WHERE}: option 'threshold' must be below 1 (a share), not {options.threshold!r}."
-        )
+    threshold: Share = 0.35
+    tolerance: NonNegative = 0.15
+    range_fraction: NonNegative = 0.01
+    near_range: NonNegative = 4.0
+    range_power: NonNegative = 1.0
+    motion_commands: PositiveOption = 1.0
+    turn_step_deg: PositiveOption = 10.0
+    iterations: Annotated[int, integer(1, 10_000)] = 6
+    min_points: Annotated[int, integer(1, 10_000)] = 12
 
 
 class Overlap:
@@ -124,7 +111,7 @@ class Overlap:
     """
 
     def __init__(self, options: OverlapOptions, context: ComponentContext) -> None:
-        _validate(options)
+        validate_options(options, _WHERE)
         self.options = options
         self.context = context
         k = options.motion_commands

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +46,7 @@ from viewatlas.core.contracts import View, ViewBatch
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import finite, integer, rule, validate_options
 from viewatlas.world.pose import Pose, pose_rows
 from viewatlas.world.protocols import SensorContext, SensorInfo
 
@@ -56,6 +57,17 @@ Depth = Literal["linear", "zbuffer"]
 """How ranges are reported: as distances, or through the OpenGL depth-buffer transform."""
 
 _WHERE = "sensor 'range1d'"
+
+
+# The rules of the options (module constants: an annotation is evaluated in its class's
+# namespace, where a lambda would not see this module's names).
+_FOV = rule("in (0, 360] degrees", lambda v: finite(v) and 0.0 < v <= 360.0)
+_MAX_RANGE = rule(
+    "a finite number >= 0 (0 means the world's diagonal)", lambda v: finite(v) and v >= 0
+)
+_NOISE = rule("a finite number >= 0", lambda v: finite(v) and v >= 0)
+_DEPTH = rule("'linear' or 'zbuffer'", lambda v: v in ("linear", "zbuffer"))
+_NEAR = rule("a finite number >= 0 (0 means 1 % of the world size)", lambda v: finite(v) and v >= 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,13 +86,13 @@ class Range1DOptions:
             world's size.
     """
 
-    beams: int = 181
-    fov_deg: float = 180.0
-    max_range: float = 0.0
-    noise_std: float = 0.0
-    noise_rel: float = 0.0
-    depth: Depth = "linear"
-    near: float = 0.0
+    beams: Annotated[int, integer(2)] = 181
+    fov_deg: Annotated[float, _FOV] = 180.0
+    max_range: Annotated[float, _MAX_RANGE] = 0.0
+    noise_std: Annotated[float, _NOISE] = 0.0
+    noise_rel: Annotated[float, _NOISE] = 0.0
+    depth: Annotated[Depth, _DEPTH] = "linear"
+    near: Annotated[float, _NEAR] = 0.0
 
 
 def beam_bearings(beams: int, fov: float) -> NDArray[np.float64]:
@@ -261,27 +273,9 @@ class Range1D:
 
 
 def _validate(options: Range1DOptions, max_range: float, near: float) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-
-    def bad(name: str, rule: str, value: object) -> ConfigError:
-        return ConfigError(f"{_WHERE}: option {name!r} must be {rule}, not {value!r}.")
-
-    if isinstance(options.beams, bool) or not isinstance(options.beams, int) or options.beams < 2:
-        raise bad("beams", "an integer >= 2", options.beams)
-    if not (math.isfinite(options.fov_deg) and 0.0 < options.fov_deg <= 360.0):
-        raise bad("fov_deg", "in (0, 360] degrees", options.fov_deg)
-    if not (math.isfinite(options.max_range) and options.max_range >= 0.0):
-        raise bad(
-            "max_range", "a finite number >= 0 (0 means the world's diagonal)", options.max_range
-        )
-    if not (math.isfinite(options.noise_std) and options.noise_std >= 0.0):
-        raise bad("noise_std", "a finite number >= 0", options.noise_std)
-    if not (math.isfinite(options.noise_rel) and options.noise_rel >= 0.0):
-        raise bad("noise_rel", "a finite number >= 0", options.noise_rel)
-    if options.depth not in ("linear", "zbuffer"):
-        raise bad("depth", "'linear' or 'zbuffer'", options.depth)
-    if not (math.isfinite(options.near) and options.near >= 0.0):
-        raise bad("near", "a finite number >= 0 (0 means 1 % of the world size)", options.near)
+    """Raise :class:`ConfigError` with one sentence for the first option out of range: the
+    rules its fields declare, then ``near`` against the max range."""
+    validate_options(options, _WHERE)
     if options.depth == "zbuffer" and near >= max_range:
         raise ConfigError(
             f"{_WHERE}: option 'near' ({near:g}) must be smaller than the max range "

@@ -36,7 +36,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,12 +46,12 @@ from rosbags.interfaces import Connection
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import View
-from viewatlas.core.errors import ConfigError, LogError
+from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import FINITE, rule, validate_options
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import no_returns, sample_drive
@@ -71,6 +71,12 @@ REFERENCE_TOLERANCE = 0.1
 _NS = 1_000_000_000
 
 
+# (a rule is a module constant: an annotation is evaluated in its class's namespace)
+_TOPIC = rule("a topic", lambda v: isinstance(v, str) and bool(v), verb="name")
+_ABOVE_ZERO = rule("> 0", lambda v: v > 0)
+_NOT_NEGATIVE = rule(">= 0", lambda v: v >= 0)
+
+
 @dataclass(frozen=True, slots=True)
 class RosbagOptions:
     """The options of ``rosbag`` (the ``[replay]`` table when ``use = "rosbag"``).
@@ -84,10 +90,10 @@ class RosbagOptions:
             ``range_max`` when that is smaller, are no returns.
     """
 
-    scan_topic: str = "/scan"
-    odom_topic: str = "/odom"
+    scan_topic: Annotated[str, _TOPIC] = "/scan"
+    odom_topic: Annotated[str, _TOPIC] = "/odom"
     reference_topic: str = ""
-    max_range: float = 40.0
+    max_range: Annotated[float, _ABOVE_ZERO, _NOT_NEGATIVE, FINITE] = 40.0
 
 
 class _Malformed(Exception):
@@ -151,11 +157,7 @@ class RosBag:
     capabilities: ClassVar[tuple[str, ...]] = ("sample",)
 
     def __init__(self, options: RosbagOptions, context: ReplayContext) -> None:
-        if require_non_negative("replay 'rosbag'", "max_range", options.max_range) == 0:
-            raise ConfigError("replay 'rosbag': option 'max_range' must be > 0, not 0.")
-        for name in ("scan_topic", "odom_topic"):
-            if not getattr(options, name):
-                raise ConfigError(f"replay 'rosbag': option {name!r} must name a topic, not ''.")
+        validate_options(options, "replay 'rosbag'")
         self.options = options
         self.path = Path(context.path)
         self.skip_bad = context.skip_bad

@@ -50,12 +50,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import (
     ZERO_COMMAND,
     Code,
@@ -64,9 +63,15 @@ from viewatlas.core.contracts import (
     MemoryContext,
     Reachability,
 )
-from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import (
+    Fraction,
+    NonNegative,
+    PositiveOption,
+    integer,
+    validate_options,
+)
 from viewatlas_plugins.alignment import Alignment, align, outline, start_grid
 
 STATE_FORMAT = "viewatlas-scan-match-1"
@@ -101,42 +106,17 @@ class ScanMatchOptions:
             given (a median needs no more).
     """
 
-    iterations: int = 6
-    turn_step_deg: float = 10.0
-    move_starts: int = 2
-    rms_factor: float = 2.5
-    range_fraction: float = 0.01
-    min_inlier_distance: float = 0.02
-    min_overlap: float = 0.6
-    min_points: int = 12
-    limit_tolerance: float = 0.1
-    sideways_fraction: float = 0.5
-    max_pairs: int = 500
-
-
-def _validate(options: ScanMatchOptions) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-    for name in ("iterations", "move_starts", "min_points", "max_pairs"):
-        value = getattr(options, name)
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 10_000:
-            raise ConfigError(
-                f"{_WHERE}: option {name!r} must be an integer from 1 to 10000, not {value!r}."
-            )
-    for name in (
-        "turn_step_deg",
-        "rms_factor",
-        "range_fraction",
-        "min_inlier_distance",
-        "limit_tolerance",
-        "sideways_fraction",
-    ):
-        require_non_negative(_WHERE, name, getattr(options, name))
-    if not options.turn_step_deg > 0:
-        raise ConfigError(f"{_WHERE}: option 'turn_step_deg' must be above 0.")
-    for name in ("min_overlap",):
-        value = getattr(options, name)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
-            raise ConfigError(f"{_WHERE}: option {name!r} must be in [0, 1], not {value!r}.")
+    iterations: Annotated[int, integer(1, 10_000)] = 6
+    turn_step_deg: PositiveOption = 10.0
+    move_starts: Annotated[int, integer(1, 10_000)] = 2
+    rms_factor: NonNegative = 2.5
+    range_fraction: NonNegative = 0.01
+    min_inlier_distance: NonNegative = 0.02
+    min_overlap: Fraction = 0.6
+    min_points: Annotated[int, integer(1, 10_000)] = 12
+    limit_tolerance: NonNegative = 0.1
+    sideways_fraction: NonNegative = 0.5
+    max_pairs: Annotated[int, integer(1, 10_000)] = 500
 
 
 class ScanMatch:
@@ -152,7 +132,7 @@ class ScanMatch:
     """
 
     def __init__(self, options: ScanMatchOptions, context: MemoryContext) -> None:
-        _validate(options)
+        validate_options(options, _WHERE)
         self.options = options
         self.context = context
         self.max_turn = context.limits.max_turn

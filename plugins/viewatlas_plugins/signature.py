@@ -40,19 +40,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Annotated, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import Candidates, Code, LoopFilterContext
-from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import finite, integer, rule, validate_options
 
 _WHERE = "loop_filters 'signature'"
 _DENSE_IDS = 1 << 24
 """RV ids below this are cached in a dense array; larger or negative ones are not cached."""
+
+
+# (a rule is a module constant: an annotation is evaluated in its class's namespace)
+_MIN_RANGE = rule("a number above 0", lambda v: finite(v) and 0 < v < 1e9)
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,21 +70,9 @@ class SignatureOptions:
             max range.
     """
 
-    keep: int = 24
-    bins: int = 16
-    min_range: float = 0.1
-
-
-def _check(options: SignatureOptions) -> None:
-    for name in ("keep", "bins"):
-        value = getattr(options, name)
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100_000:
-            raise ConfigError(
-                f"{_WHERE}: option {name!r} must be an integer from 1 to 100000, not {value!r}."
-            )
-    value = options.min_range
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e9:
-        raise ConfigError(f"{_WHERE}: option 'min_range' must be a number above 0, not {value!r}.")
+    keep: Annotated[int, integer(1, 100_000)] = 24
+    bins: Annotated[int, integer(1, 100_000)] = 16
+    min_range: Annotated[float, _MIN_RANGE] = 0.1
 
 
 class Signature:
@@ -98,7 +90,7 @@ class Signature:
     capabilities: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: SignatureOptions, context: LoopFilterContext) -> None:
-        _check(options)
+        validate_options(options, _WHERE)
         self.options = options
         self._width = 2 * options.bins
         self._cache = np.full((0, self._width), np.nan, dtype=np.float32)

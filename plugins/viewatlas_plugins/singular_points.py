@@ -42,13 +42,13 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from typing import Annotated
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.config import require_non_negative
 from viewatlas.core.contracts import (
     ANGLE_OUTWARD,
     ANGLE_TOWARD,
@@ -63,6 +63,7 @@ from viewatlas.core.contracts import (
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
+from viewatlas.core.validation import FINITE, NonNegative, integer, rule, validate_options
 
 NEAR = 2
 """Descriptor column: the near range of a step (the range itself for an angle)."""
@@ -88,6 +89,12 @@ _MAX_SPLIT_LEVELS = 64
 _MAX_MERGE_ROUNDS = 8
 _REFINE = 0.25
 """Runs whose range varies more than ``1 / _REFINE`` times are split beam by beam."""
+
+
+# The rules of the options (module constants: an annotation is evaluated in its class's
+# namespace, where a lambda would not see this module's names).
+_BELOW_180 = rule("below 180", lambda v: v < 180.0)
+_NON_NEGATIVE = rule(">= 0", lambda v: v >= 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,44 +131,27 @@ class SingularPointsOptions:
             ``scan-match`` inverse memory); 0 (the default) keeps none.
     """
 
-    step_abs: float = 0.5
-    step_rel: float = 0.08
-    step_spacing: float = 2.0
-    graze_tol_abs: float = 0.05
-    graze_tol_rel: float = 0.02
-    split_tol_abs: float = 0.05
-    split_tol_rel: float = 0.05
-    angle_min_deg: float = 35.0
-    min_face_beams: int = 2
-    short_face_gain: float = 0.0
-    outline_points: int = 0
+    step_abs: NonNegative = 0.5
+    step_rel: NonNegative = 0.08
+    step_spacing: NonNegative = 2.0
+    graze_tol_abs: NonNegative = 0.05
+    graze_tol_rel: NonNegative = 0.02
+    split_tol_abs: NonNegative = 0.05
+    split_tol_rel: NonNegative = 0.05
+    angle_min_deg: Annotated[float, _BELOW_180, _NON_NEGATIVE, FINITE] = 35.0
+    min_face_beams: Annotated[int, integer(1, 1 << 16)] = 2
+    short_face_gain: NonNegative = 0.0
+    outline_points: Annotated[int, integer(0, 1 << 16)] = 0
 
 
 def _validate(options: SingularPointsOptions) -> None:
-    """Raise :class:`ConfigError` with one sentence for the first option out of range."""
-    for f in fields(options):
-        value = getattr(options, f.name)
-        if f.name in ("min_face_beams", "outline_points"):
-            least = 1 if f.name == "min_face_beams" else 0
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int)
-                or not least <= value <= 1 << 16
-            ):
-                raise ConfigError(
-                    f"{_WHERE}: option {f.name!r} must be an integer from {least} to 65536, "
-                    f"not {value!r}."
-                )
-            continue
-        require_non_negative(_WHERE, f.name, value)
+    """Raise :class:`ConfigError` with one sentence for the first option out of range: the
+    rules its fields declare, then the relations between options."""
+    validate_options(options, _WHERE)
     if options.split_tol_abs == 0 and options.split_tol_rel == 0:
         raise ConfigError(
             f"{_WHERE}: options 'split_tol_abs' and 'split_tol_rel' must not both be 0 "
             f"(every noisy beam would become a vertex)."
-        )
-    if not options.angle_min_deg < 180.0:
-        raise ConfigError(
-            f"{_WHERE}: option 'angle_min_deg' must be below 180, not {options.angle_min_deg!r}."
         )
 
 

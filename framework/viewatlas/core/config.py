@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ import tomli_w
 
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.slots import MULTI_SLOTS, SLOTS
+from viewatlas.core.validation import validate_options
 
 DEFAULT_SOURCE = "the embedded default config"
 ANCHOR_TABLE = "anchor"
@@ -315,19 +315,6 @@ def _check_framework_values(data: Mapping[str, Any], sources: Mapping[str, str])
             raise ConfigError(f"config key 'driver.{key}' {where('driver.' + key)} is < 0.")
 
 
-def require_non_negative(where: str, name: str, value: object) -> float:
-    """Check a plugin option that must be a finite number >= 0; return it as a float.
-
-    Raises:
-        ConfigError: one sentence naming ``where`` (the plugin) and the option.
-    """
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{where}: option {name!r} must be a finite number, not {value!r}.")
-    if value < 0:
-        raise ConfigError(f"{where}: option {name!r} must be >= 0, not {value!r}.")
-    return float(value)
-
-
 def build_options(options_type: type | None, table: Mapping[str, Any], where: str) -> Any:
     """Build a plugin's options dataclass from its config table.
 
@@ -356,6 +343,8 @@ def build_options(options_type: type | None, table: Mapping[str, Any], where: st
             coerced = tuple(coerced)
         values[key] = coerced
     try:
-        return options_type(**values)
+        options = options_type(**values)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"invalid options for {where}: {exc}") from None
+    validate_options(options, where)  # the rules its fields declare
+    return options

@@ -1,5 +1,5 @@
-"""Declared validation: input tables as typed pydantic models, and one formatter that turns
-the first error into one sentence.
+"""Declared validation: input tables and plugin options as typed declarations on pydantic,
+and one formatter that turns the first error into one sentence.
 
 A model declares what a table holds: its fields, with the types below
 (:data:`Number`, :data:`Positive`, :data:`Name`, :data:`Flag`, :func:`numbers`,
@@ -8,16 +8,27 @@ needs (``needs``). Every type raises an error whose message is the second half o
 sentence (``"must be a number, not a string"``); :func:`first_problem` puts the field's
 place in front (``"robot.start must be an array [x, y, heading_deg], not 2 items"``). So a
 check is written once, where the field is declared, and every message has the same form.
+
+Plugin options are dataclasses; a field declares its rules in its annotation with
+:func:`rule` (``Annotated[float, rule(">= 0", lambda v: v >= 0)]``, or the shared
+:data:`NonNegative`, :data:`PositiveOption`, :func:`integer`), and :func:`validate_options`
+checks an options object against them: ``"kohonen: option 'ridge' must be > 0, not 0.0."``.
+A relation between two options (one below another) stays a check of the plugin's own.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import functools
 import math
-from typing import Annotated, Any, ClassVar, get_args, get_origin
+from collections.abc import Callable
+from typing import Annotated, Any, ClassVar, get_args, get_origin, get_type_hints
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, TypeAdapter, ValidationError
 from pydantic_core import ErrorDetails, PydanticCustomError
+
+from viewatlas.core.errors import ConfigError
 
 
 def kind(value: object) -> str:
@@ -206,17 +217,142 @@ def first_problem(model: type[Table], data: object) -> tuple[Table | None, str |
         return None, _sentence(model, errors[0])
 
 
+# -- plugin options ------------------------------------------------------------------------------
+
+
+def rule(text: str, ok: Callable[[Any], bool], *, verb: str = "be") -> BeforeValidator:
+    """A rule an option's value must follow, for its annotation: ``ok(value)`` is true, or
+    the message says the option ``must {verb} {text}, not {value!r}`` (``verb="name"``:
+    "must name a topic").
+
+    Pydantic runs a field's rules from the last to the first, so the broadest comes last:
+    ``Annotated[float, rule("below 1", ...), FINITE]`` says "a finite number" before "below 1".
+    Make a rule a module constant, and name it in the annotation: under ``from __future__
+    import annotations`` an annotation is evaluated in its class's namespace, where a lambda
+    written inside it would not see the module's names.
+    """
+
+    def check(value: Any) -> Any:
+        try:
+            good = bool(ok(value))
+        except (TypeError, ValueError):
+            good = False
+        if not good:
+            raise _problem(f"must {verb} {text}, not {value!r}")
+        return value
+
+    return BeforeValidator(check)
+
+
+def _real(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def finite(value: object) -> bool:
+    """Whether ``value`` is a finite int or float (never a boolean), for rules."""
+    return _real(value) and math.isfinite(value)  # type: ignore[arg-type]
+
+
+FINITE = rule("a finite number", finite)
+"""The rule of a finite number (an int or a float, never a boolean)."""
+
+NonNegative = Annotated[float, rule(">= 0", lambda v: v >= 0), FINITE]
+"""An option that is a finite number >= 0."""
+
+PositiveOption = Annotated[float, rule("> 0", lambda v: v > 0), FINITE]
+"""An option that is a finite number > 0."""
+
+Share = Annotated[float, rule("below 1", lambda v: v < 1), rule(">= 0", lambda v: v >= 0), FINITE]
+"""An option that is a share: a finite number in [0, 1)."""
+
+Fraction = Annotated[float, rule("in [0, 1]", lambda v: 0 <= v <= 1), FINITE]
+"""An option that is a fraction: a finite number in [0, 1]."""
+
+FlagOption = Annotated[bool, rule("true or false", lambda v: isinstance(v, bool))]
+"""An option that is true or false."""
+
+
+def integer(low: int, high: int | None = None) -> BeforeValidator:
+    """The rule of an integer option ``>= low`` (and ``<= high``)."""
+    text = f"an integer >= {low}" if high is None else f"an integer from {low} to {high}"
+    return rule(
+        text,
+        lambda v: (
+            isinstance(v, int)
+            and not isinstance(v, bool)
+            and v >= low
+            and (high is None or v <= high)
+        ),
+    )
+
+
+@functools.cache
+def _adapters(options_type: type) -> dict[str, TypeAdapter[Any]]:
+    """A validator for each field that declares rules (an ``Annotated`` type); none when the
+    annotations cannot be resolved (a name imported only for type checkers)."""
+    try:
+        hints = get_type_hints(options_type, include_extras=True)
+    except (NameError, TypeError):
+        return {}
+    return {
+        f.name: TypeAdapter(hints[f.name])
+        for f in dataclasses.fields(options_type)
+        if getattr(hints.get(f.name), "__metadata__", None)
+    }
+
+
+def one_of(choices: tuple[str, ...]) -> BeforeValidator:
+    """The rule of an option that is one of ``choices``."""
+    return rule(f"one of {', '.join(choices)}", lambda v: v in choices)
+
+
+def validate_options(options: object, where: str, *, table: str | None = None) -> None:
+    """Check an options dataclass against the rules its fields declare.
+
+    Args:
+        options: an instance of a plugin's options dataclass.
+        where: how the message names the plugin (``"inverse_memory 'kohonen'"``).
+        table: for the options of a config table of the framework (``"learner"``), name
+            the key as ``learner.tr_hops`` instead.
+
+    Raises:
+        ConfigError: ``"{where}: option {name!r} must be ..., not ..."`` (or
+            ``"{table}.{name} must be ..."``) for the first field, in declaration order,
+            whose value breaks a rule.
+    """
+    options_type: type = type(options)
+    for name, adapter in _adapters(options_type).items():
+        try:
+            adapter.validate_python(getattr(options, name))
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            problem = error["msg"] if error["type"] == "problem" else f"is invalid: {error['msg']}"
+            subject = f"{table}.{name}" if table else f"{where}: option {name!r}"
+            raise ConfigError(f"{subject} {problem}.") from None
+
+
 __all__ = [
+    "FINITE",
     "Flag",
+    "FlagOption",
+    "Fraction",
     "Name",
+    "NonNegative",
     "Number",
     "Point",
     "Points",
     "Positive",
+    "PositiveOption",
+    "Share",
     "Table",
+    "finite",
     "first_problem",
+    "integer",
     "kind",
     "numbers",
+    "one_of",
     "place",
+    "rule",
     "tables",
+    "validate_options",
 ]

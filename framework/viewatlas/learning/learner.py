@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 from psygnal import Signal
@@ -42,6 +42,7 @@ from viewatlas.core.contracts import (
     ViewEncoder,
 )
 from viewatlas.core.geometry import Motion, compose, wrap_angle
+from viewatlas.core.validation import NonNegative, integer, one_of, validate_options
 from viewatlas.learning.atlas import Atlas, Link
 from viewatlas.learning.events import (
     ClosureTested,
@@ -107,51 +108,24 @@ class LearnerOptions:
         check_invariants: check every invariant of the atlas after every step (slow; tests).
     """
 
-    hc_reference: str = "previous+anchor"
-    tr_hops: int = 2
-    loop_candidates: int = 5
+    hc_reference: Annotated[str, one_of(HC_REFERENCES)] = "previous+anchor"
+    tr_hops: Annotated[int, integer(0)] = 2
+    loop_candidates: Annotated[int, integer(1)] = 5
     closure_max_score: float = 1.0
     closure_min_matches: int = 3
     closure_max_turn_deg: float = 180.0
-    exit_search: str = "neighbourhoods"
+    exit_search: Annotated[str, one_of(EXIT_SEARCHES)] = "neighbourhoods"
     deep_surgery: bool = True
-    merge_test: str = "closure"
+    merge_test: Annotated[str, one_of(MERGE_TESTS)] = "closure"
     merge_max_score: float = math.inf
-    closure_search: str = "heavy-change"
-    closure_confirm: int = 0
-    confirm_tolerance: float = 0.25
-    confirm_spacing: float = 0.5
+    closure_search: Annotated[str, one_of(CLOSURE_SEARCHES)] = "heavy-change"
+    closure_confirm: Annotated[int, integer(0)] = 0
+    confirm_tolerance: NonNegative = 0.25
+    confirm_spacing: NonNegative = 0.5
     check_invariants: bool = False
 
     def __post_init__(self) -> None:
-        from viewatlas.core.errors import ConfigError
-
-        if self.hc_reference not in HC_REFERENCES:
-            raise ConfigError(
-                f"learner.hc_reference must be one of {', '.join(HC_REFERENCES)}, "
-                f"not {self.hc_reference!r}."
-            )
-        if self.exit_search not in EXIT_SEARCHES:
-            raise ConfigError(
-                f"learner.exit_search must be one of {', '.join(EXIT_SEARCHES)}, "
-                f"not {self.exit_search!r}."
-            )
-        if self.closure_search not in CLOSURE_SEARCHES:
-            raise ConfigError(
-                f"learner.closure_search must be one of {', '.join(CLOSURE_SEARCHES)}, "
-                f"not {self.closure_search!r}."
-            )
-        if self.merge_test not in MERGE_TESTS:
-            raise ConfigError(
-                f"learner.merge_test must be one of {', '.join(MERGE_TESTS)}, "
-                f"not {self.merge_test!r}."
-            )
-        if self.tr_hops < 0 or self.loop_candidates < 1:
-            raise ConfigError("learner.tr_hops must be >= 0 and learner.loop_candidates >= 1.")
-        if self.closure_confirm < 0 or not (self.confirm_tolerance >= 0 <= self.confirm_spacing):
-            raise ConfigError(
-                "learner.closure_confirm, confirm_tolerance and confirm_spacing must be >= 0."
-            )
+        validate_options(self, "learner", table="learner")
 
 
 def _after(motion: Motion, command: Command) -> Motion:

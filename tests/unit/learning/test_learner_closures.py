@@ -330,7 +330,10 @@ def test_closure_confirm_needs_the_command_limits(components: Components) -> Non
     ],
 )
 def test_negative_confirmation_options_are_config_errors(options: dict[str, Any]) -> None:
-    with pytest.raises(ConfigError, match="closure_confirm, confirm_tolerance and confirm_spacing"):
+    (name,) = options
+    with pytest.raises(
+        ConfigError, match=rf"^learner\.{name} must be (an integer >= 0|>= 0|a finite)"
+    ):
         LearnerOptions(**options)
 
 

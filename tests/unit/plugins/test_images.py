@@ -206,7 +206,7 @@ def test_observer_options_switch_beams_and_trajectory_off(
 
 
 def test_observer_rejects_a_bad_dpi(box_world: World, host: PluginHost) -> None:
-    with pytest.raises(ConfigError, match="observer 'images': option 'dpi' must be a positive"):
+    with pytest.raises(ConfigError, match="observers 'images': option 'dpi' must be a positive"):
         make_session(box_world, host, "observers.images.dpi=0")
 
 
