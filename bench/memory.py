@@ -44,7 +44,6 @@ from viewatlas.core.contracts import (
     CommandPair,
     ComponentContext,
     InverseMemory,
-    MemoryContext,
     ViewEncoder,
 )
 from viewatlas.core.seeding import rng_for
@@ -151,7 +150,7 @@ def measure(overrides: Sequence[str], quiet: bool) -> dict[str, Any]:
             "inverse_memory",
             memory_name,
             config.plugin_table("inverse_memory", memory_name),
-            MemoryContext(limits, rng_for(seed, "inverse_memory", memory_name)),
+            ComponentContext(limits, rng_for(seed, "inverse_memory", memory_name)),
         )
         return built
 

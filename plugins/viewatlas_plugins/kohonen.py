@@ -61,7 +61,7 @@ from viewatlas.core.contracts import (
     Code,
     Command,
     CommandPair,
-    MemoryContext,
+    ComponentContext,
     Reachability,
 )
 from viewatlas.core.errors import UserError
@@ -280,7 +280,7 @@ class Kohonen:
     CACHE_SIZE = 4096
     """How many codes' prepared objects the memory keeps (a reference view's are reused)."""
 
-    def __init__(self, options: KohonenOptions, context: MemoryContext) -> None:
+    def __init__(self, options: KohonenOptions, context: ComponentContext) -> None:
         validate_options(options, _WHERE)
         self.options = options
         self.limits = context.limits

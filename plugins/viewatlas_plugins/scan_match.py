@@ -31,14 +31,14 @@ The alignment itself is :mod:`viewatlas_plugins.alignment` (ICP compiled with nu
 Example:
     >>> import math
     >>> import numpy as np
-    >>> from viewatlas.core.contracts import Code, CommandLimits, MemoryContext
+    >>> from viewatlas.core.contracts import Code, CommandLimits, ComponentContext
     >>> wall = np.column_stack([np.full(40, 4.0), np.linspace(-3.0, 3.0, 40)])
     >>> side = np.column_stack([np.linspace(0.5, 4.0, 30), np.full(30, 3.0)])
     >>> room = np.vstack([wall, side]).astype(np.float32)
     >>> def code(points):
     ...     return Code("", np.empty((0, 2), np.float32), math.pi, 40.0, None, points)
     >>> moved = (room - np.array([0.3, 0.0], dtype=np.float32)).astype(np.float32)
-    >>> context = MemoryContext(CommandLimits(math.radians(10), 0.5), np.random.default_rng(0))
+    >>> context = ComponentContext(CommandLimits(math.radians(10), 0.5), np.random.default_rng(0))
     >>> memory = ScanMatch(ScanMatchOptions(), context)
     >>> command = memory.estimate(code(room), code(moved))
     >>> round(command.move, 3), abs(round(math.degrees(command.turn), 2))
@@ -60,7 +60,7 @@ from viewatlas.core.contracts import (
     Code,
     Command,
     CommandPair,
-    MemoryContext,
+    ComponentContext,
     Reachability,
 )
 from viewatlas.core.hookspecs import hookimpl
@@ -131,7 +131,7 @@ class ScanMatch:
         ConfigError: an option is out of range; the message names it.
     """
 
-    def __init__(self, options: ScanMatchOptions, context: MemoryContext) -> None:
+    def __init__(self, options: ScanMatchOptions, context: ComponentContext) -> None:
         validate_options(options, _WHERE)
         self.options = options
         self.context = context

@@ -16,13 +16,22 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import tomli_w
+from pydantic import BaseModel, ConfigDict, create_model
 
 from viewatlas.core.errors import ConfigError
-from viewatlas.core.slots import MULTI_SLOTS, SLOTS
-from viewatlas.core.validation import validate_options
+from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
+from viewatlas.core.validation import (
+    NonNegative,
+    PositiveOption,
+    first_rule_broken,
+    integer,
+    one_of,
+    rule,
+    validate_options,
+)
 
 DEFAULT_SOURCE = "the embedded default config"
 ANCHOR_TABLE = "anchor"
@@ -283,36 +292,69 @@ def _type_word(value: Any) -> str:
     return "a table"
 
 
-def _check_framework_values(data: Mapping[str, Any], sources: Mapping[str, str]) -> None:
-    def where(key: str) -> str:
-        src = sources.get(key, DEFAULT_SOURCE)
-        return "given with --set" if src == SET_SOURCE else f"in {src}"
+DRIVERS = ("loop", "random", "script")
+"""The drivers ``driver.use`` may name."""
 
-    for slot in SLOTS:
-        use = data[slot].get("use")
-        if slot in MULTI_SLOTS:
-            if not isinstance(use, list) or not all(isinstance(u, str) and u for u in use):
-                raise ConfigError(
-                    f"config key '{slot}.use' {where(f'{slot}.use')} must be a list of names."
-                )
-            if len(set(use)) != len(use):
-                raise ConfigError(
-                    f"config key '{slot}.use' {where(f'{slot}.use')} names a plugin twice."
-                )
-        elif not isinstance(use, str):
-            raise ConfigError(f"config key '{slot}.use' {where(f'{slot}.use')} must be a name.")
-    if data["robot"]["max_turn_deg"] <= 0 or data["robot"]["max_move_fraction"] <= 0:
-        raise ConfigError("robot.max_turn_deg and robot.max_move_fraction must be positive.")
-    if data["compass"]["noise_deg"] < 0:
-        raise ConfigError(f"config key 'compass.noise_deg' {where('compass.noise_deg')} is < 0.")
-    if data["driver"]["use"] not in ("loop", "random", "script"):
-        raise ConfigError(
-            f"config key 'driver.use' {where('driver.use')} must be loop, random or script, "
-            f"not {data['driver']['use']!r}."
-        )
-    for key in ("laps", "steps"):
-        if data["driver"][key] < 0:
-            raise ConfigError(f"config key 'driver.{key}' {where('driver.' + key)} is < 0.")
+
+class _Rules(BaseModel):
+    """The rules a framework table's values follow (their types are the defaults')."""
+
+    model_config = ConfigDict(extra="ignore")
+
+
+class _RobotRules(_Rules):
+    max_turn_deg: PositiveOption
+    max_move_fraction: PositiveOption
+
+
+class _CompassRules(_Rules):
+    noise_deg: NonNegative
+
+
+class _DriverRules(_Rules):
+    use: Annotated[str, one_of(DRIVERS)]
+    laps: Annotated[int, integer(0)]
+    steps: Annotated[int, integer(0)]
+
+
+_NAME = rule("a name", lambda v: isinstance(v, str))
+_NAMES = rule(
+    "a list of names, none twice",
+    lambda v: (
+        isinstance(v, list) and all(isinstance(u, str) and u for u in v) and len(set(v)) == len(v)
+    ),
+)
+
+
+class _OneUse(_Rules):
+    use: Annotated[str, _NAME]
+
+
+class _ManyUse(_Rules):
+    use: Annotated[list[str], _NAMES]
+
+
+_FrameworkRules: type[BaseModel] = create_model(
+    "_FrameworkRules",
+    __base__=_Rules,
+    robot=(_RobotRules, ...),
+    compass=(_CompassRules, ...),
+    driver=(_DriverRules, ...),
+    **{s.name: (_ManyUse if s.many else _OneUse, ...) for s in SLOT_SPECS},  # type: ignore[call-overload]
+)
+
+
+def _check_framework_values(data: Mapping[str, Any], sources: Mapping[str, str]) -> None:
+    """Check the framework's tables against their declared rules (the slots' ``use``, the
+    robot's limits, the compass's noise, the driver); the first broken one is a ConfigError
+    naming the key and where it was set."""
+    broken = first_rule_broken(_FrameworkRules, data)
+    if broken is None:
+        return
+    key, problem = broken
+    source = sources.get(key, DEFAULT_SOURCE)
+    where = "given with --set" if source == SET_SOURCE else f"in {source}"
+    raise ConfigError(f"config key {key!r} {where} {problem}.")
 
 
 def build_options(options_type: type | None, table: Mapping[str, Any], where: str) -> Any:

@@ -203,6 +203,19 @@ def _sentence(model: type[Table], error: ErrorDetails) -> str:
     return f"{where}: {error['msg']}."  # a type this module does not declare
 
 
+def first_rule_broken(model: type[BaseModel], data: object) -> tuple[str, str] | None:
+    """The place and the problem (``"must be > 0, not 0.0"``) of the first field of ``data``
+    that breaks a rule of ``model``, or ``None`` when every rule holds. For data whose keys
+    and types were checked already (a merged configuration), so only rules remain."""
+    try:
+        model.model_validate(data)
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        problem = error["msg"] if error["type"] == "problem" else f"is invalid: {error['msg']}"
+        return place(tuple(error["loc"])), problem
+    return None
+
+
 def first_problem(model: type[Table], data: object) -> tuple[Table | None, str | None]:
     """Validate ``data`` against ``model``: the table, or the first problem as a sentence.
 
@@ -347,6 +360,7 @@ __all__ = [
     "Table",
     "finite",
     "first_problem",
+    "first_rule_broken",
     "integer",
     "kind",
     "numbers",

@@ -38,8 +38,8 @@ from viewatlas.core.contracts import (
     Command,
     CommandLimits,
     CommandPair,
+    ComponentContext,
     InverseMemory,
-    MemoryContext,
     Reachability,
 )
 from viewatlas.core.errors import PluginError
@@ -272,10 +272,10 @@ def kit_pairs(kind: str = "training", count: int | None = None) -> list[CommandP
 # -- building memories -------------------------------------------------------------------------
 
 
-def make_context(*, seed: int = 0) -> MemoryContext:
-    """The :class:`MemoryContext` the kit builds memories with: the paper's limits in a
+def make_context(*, seed: int = 0) -> ComponentContext:
+    """The :class:`ComponentContext` the kit builds memories with: the paper's limits in a
     workspace of 100 and the generator ``rng_for(seed, "inverse_memory")``."""
-    return MemoryContext(KIT_LIMITS, rng_for(seed, "inverse_memory"))
+    return ComponentContext(KIT_LIMITS, rng_for(seed, "inverse_memory"))
 
 
 def make_memory(
@@ -301,7 +301,7 @@ def make_memory(
     except Exception as exc:
         raise ConformanceError(
             f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a MemoryContext."
+            f"{exc}; it must build from its default options and a ComponentContext."
         ) from None
     try:
         check_contract("inverse_memory", where, memory)

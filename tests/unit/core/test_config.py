@@ -111,3 +111,35 @@ def test_the_learners_defaults_are_the_embedded_configs() -> None:
     from viewatlas.learning.learner import LearnerOptions
 
     assert LearnerOptions(**load_config().data["learner"]) == LearnerOptions()
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "driver.use=x",
+            "'driver.use' given with --set must be one of loop, random, script, not 'x'",
+        ),
+        ("robot.max_turn_deg=0", "'robot.max_turn_deg' given with --set must be > 0, not 0.0"),
+        ("compass.noise_deg=-1", "'compass.noise_deg' given with --set must be >= 0, not -1.0"),
+        ("driver.laps=-2", "'driver.laps' given with --set must be an integer >= 0, not -2"),
+        (
+            'loop_filters.use=["a", "a"]',
+            "'loop_filters.use' given with --set must be a list of names",
+        ),
+    ],
+)
+def test_a_framework_value_breaking_its_rule_names_the_key_and_where(
+    override: str, message: str
+) -> None:
+    with pytest.raises(ConfigError) as caught:
+        load_config(None, [override])
+    assert str(caught.value).startswith(f"config key {message}")
+    assert caught.value.exit_status == 2
+
+
+def test_a_broken_framework_value_in_a_file_names_the_file(tmp_path: Path) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[robot]\nmax_move_fraction = -0.5\n")
+    with pytest.raises(ConfigError, match=r"'robot.max_move_fraction' in .*bad.toml must be > 0"):
+        load_config(path)

@@ -36,7 +36,6 @@ from viewatlas.core.contracts import (
     ComponentContext,
     HeavyChange,
     LoopFilterContext,
-    MemoryContext,
     Reachability,
     View,
 )
@@ -151,7 +150,7 @@ def build_components() -> Components:
     encoder = SingularPoints(SingularPointsOptions(outline_points=96), context())
     codes = [encoder.encode(room_view(p)) for p in POSES]
     memory = ScanMatch(
-        ScanMatchOptions(sideways_fraction=1.0), MemoryContext(LIMITS, np.random.default_rng(0))
+        ScanMatchOptions(sideways_fraction=1.0), ComponentContext(LIMITS, np.random.default_rng(0))
     )
     memory.train([CommandPair(codes[k], c, codes[k + 1]) for k, c in enumerate(COMMANDS)])
     return Components(

@@ -21,7 +21,7 @@ from viewatlas.core.contracts import (
     Code,
     Command,
     CommandPair,
-    MemoryContext,
+    ComponentContext,
     Reachability,
 )
 from viewatlas.core.errors import ConfigError, UserError
@@ -37,7 +37,9 @@ MAX_MOVE = KIT_LIMITS.max_move
 
 
 def memory(**options: object) -> Kohonen:
-    return Kohonen(KohonenOptions(**options), MemoryContext(KIT_LIMITS, np.random.default_rng(0)))  # type: ignore[arg-type]
+    return Kohonen(
+        KohonenOptions(**options), ComponentContext(KIT_LIMITS, np.random.default_rng(0))
+    )  # type: ignore[arg-type]
 
 
 def pairs(
@@ -295,7 +297,7 @@ def test_the_host_builds_kohonen_from_a_config_table() -> None:
     host = PluginHost()
     impl = host.implementation("inverse_memory", "kohonen")
     assert "deterministic" in impl.capabilities
-    context = MemoryContext(KIT_LIMITS, np.random.default_rng(0))
+    context = ComponentContext(KIT_LIMITS, np.random.default_rng(0))
     built = host.build("inverse_memory", "kohonen", {"residual_threshold": 0.05}, context)
     assert isinstance(built, Kohonen)
     assert built.options.residual_threshold == 0.05

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rooms import code, pairs, view_code
-from viewatlas.core.contracts import ZERO_COMMAND, CommandLimits, CommandPair, MemoryContext
+from viewatlas.core.contracts import ZERO_COMMAND, CommandLimits, CommandPair, ComponentContext
 from viewatlas.core.errors import ConfigError
 from viewatlas_plugins.scan_match import STATE_FORMAT, ScanMatch, ScanMatchOptions
 
@@ -19,7 +19,9 @@ LIMITS = CommandLimits(math.radians(10.0), 0.5)
 
 
 def memory(**options: object) -> ScanMatch:
-    return ScanMatch(ScanMatchOptions(**options), MemoryContext(LIMITS, np.random.default_rng(0)))  # type: ignore[arg-type]
+    return ScanMatch(
+        ScanMatchOptions(**options), ComponentContext(LIMITS, np.random.default_rng(0))
+    )  # type: ignore[arg-type]
 
 
 @pytest.fixture(scope="module")

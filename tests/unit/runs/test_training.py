@@ -208,6 +208,6 @@ def test_kohonen_trained_in_the_paper_world_estimates_and_tests_reachability(
 
 
 def session_context(session: Session) -> Any:
-    from viewatlas.core.contracts import MemoryContext
+    from viewatlas.core.contracts import ComponentContext
 
-    return MemoryContext(session.limits, rng_for(session.config.seed, "inverse_memory"))
+    return ComponentContext(session.limits, rng_for(session.config.seed, "inverse_memory"))
