@@ -21,7 +21,6 @@ from typing import Any
 
 from tqdm import tqdm
 
-from viewatlas.core.atomic import write_json
 from viewatlas.core.config import Config, config_over_defaults
 from viewatlas.core.contracts import (
     CommandLimits,
@@ -40,7 +39,8 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_record, write_run_info
+from viewatlas.runs.job import Job
+from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_record
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
 from viewatlas.truth.evaluation import GroundTruth, Thresholds
@@ -139,7 +139,7 @@ def build_components(
     return Components(encoder, heavy_change, reference_test, memory, filters, names, limits)
 
 
-class LearnRun:
+class LearnRun(Job):
     """One ``viewatlas learn`` run.
 
     Args:
@@ -162,11 +162,7 @@ class LearnRun:
         self.model: Model | None = load_model(resume) if resume is not None else None
         if self.model is not None:
             config = _resumed_config(config, self.model)
-        self.config = config
-        self.out_dir = out_dir
-        self.progress = progress
-        self.command = list(command)
-        self.host = PluginHost()
+        super().__init__(config, out_dir, progress=progress, command=command)
         self.world = load_world(config.data["world"])
         self.session = Session(config, self.host, self.world, connect=False)
         self.truth = GroundTruth(Thresholds.for_world(self.world.size), self.world.size)
@@ -306,6 +302,10 @@ class LearnRun:
 
     # -- outputs ----------------------------------------------------------------------
 
+    def ran_on(self) -> dict[str, Any]:
+        """The world, for ``run.json``."""
+        return world_record(self.world)
+
     def plugins(self) -> dict[str, Any]:
         """Every plugin used, per slot, with its distribution and version."""
         return {
@@ -377,15 +377,7 @@ class LearnRun:
             save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png"),
         ]
         self.localise()
-        written.append(write_json(self.out_dir / "report.json", self.report()))
-        written += write_run_info(
-            self.out_dir,
-            self.config,
-            self.host,
-            command=self.command,
-            plugins=self.plugins(),
-            world=world_record(self.world),
-        )
+        written += self.write_records(self.report())
         written += self.session.close(self.out_dir)
         return written
 

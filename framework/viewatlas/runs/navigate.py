@@ -21,20 +21,19 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.core.atomic import write_json
 from viewatlas.core.config import load_config
 from viewatlas.core.contracts import Command, LoopFilterContext
 from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.core.geometry import angle_between, wrap_angle
 from viewatlas.core.seeding import rng_for
 from viewatlas.drawing import routes_figure, save_figure
-from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GTModel, gt_model
 from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
+from viewatlas.runs.job import Job
 from viewatlas.runs.learn import build_components
-from viewatlas.runs.runinfo import world_record, write_run_info
+from viewatlas.runs.runinfo import world_record
 from viewatlas.runs.session import Session
 from viewatlas.truth.evaluation import Thresholds
 from viewatlas.truth.geodesic import FreeSpace
@@ -76,7 +75,7 @@ class Trial:
     stuck_steps: int
 
 
-class NavigationRun:
+class NavigationRun(Job):
     """``viewatlas navigate``: trials with a model file.
 
     Args:
@@ -112,12 +111,8 @@ class NavigationRun:
         config = model_config(self.model).with_values({"observers.use": []}, "navigate")
         if seed is not None:
             config = config.with_values({"seed": seed}, "--seed")
-        self.config = config
-        self.out_dir = out_dir
+        super().__init__(config, out_dir, progress=progress, command=command)
         self.trials = trials
-        self.progress = progress
-        self.command = list(command)
-        self.host = PluginHost()
         self.world = model_world(self.model)
         self.session = Session(config, self.host, self.world)
         components = build_components(config, self.host, self.session.limits, None)
@@ -303,7 +298,7 @@ class NavigationRun:
         """All trials, then ``report.json``, ``routes.png`` and the run records."""
         self.run_trials()
         report = self.report()
-        written = [write_json(self.out_dir / "report.json", report)]
+        written = self.write_records(report)
         drawn = min(DRAWN_TRIALS, len(self.results))
         fig = routes_figure(
             self.world,
@@ -316,12 +311,12 @@ class NavigationRun:
             ),
         )
         written.append(save_figure(fig, self.out_dir / "routes.png"))
-        written += write_run_info(
-            self.out_dir,
-            self.config,
-            self.host,
-            command=self.command,
-            plugins=self.model.plugins,
-            world=world_record(self.world),
-        )
         return written
+
+    def plugins(self) -> dict[str, Any]:
+        """The plugins of the model navigated with, as the model records them."""
+        return dict(self.model.plugins)
+
+    def ran_on(self) -> dict[str, Any]:
+        """The model's world, for ``run.json``."""
+        return world_record(self.world)

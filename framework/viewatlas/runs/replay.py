@@ -36,7 +36,6 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.core.atomic import write_json
 from viewatlas.core.config import Config
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair
 from viewatlas.core.errors import LogError
@@ -48,15 +47,15 @@ from viewatlas.drawing import (
     statistics_figure,
     trajectory_figure,
 )
-from viewatlas.host import PluginHost
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
 from viewatlas.learning.geography import Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, save_model
 from viewatlas.learning.statistics import LapStatistics
+from viewatlas.runs.job import Job
 from viewatlas.runs.learn import build_components
-from viewatlas.runs.runinfo import describe_plugins, write_run_info
+from viewatlas.runs.runinfo import describe_plugins
 from viewatlas.runs.training import memory_error
 from viewatlas.truth.closures import ClosureLog
 from viewatlas.truth.evaluation import EventJudge
@@ -236,7 +235,7 @@ class ReplayTruth(EventJudge):
         }
 
 
-class ReplayRun:
+class ReplayRun(Job):
     """One ``viewatlas replay`` run.
 
     Args:
@@ -261,13 +260,9 @@ class ReplayRun:
         progress: bool = True,
         command: Sequence[str] = (),
     ) -> None:
-        self.config = config
+        super().__init__(config, out_dir, progress=progress, command=command)
         self.log = log
         self.reference = reference
-        self.out_dir = out_dir
-        self.progress = progress
-        self.command = list(command)
-        self.host = PluginHost()
         self.format = config.selected("replay")[0]
         table = config.plugin_table("replay", self.format)
         self.source: ReplaySource = self.host.build(
@@ -450,6 +445,10 @@ class ReplayRun:
         report["plugins"]["replay"] = self.format
         return report
 
+    def ran_on(self) -> dict[str, Any]:
+        """The log, for ``run.json``."""
+        return {"name": self.log.name, "source": str(self.log)}
+
     def plugins(self) -> dict[str, Any]:
         """Every plugin used, per slot, with its distribution and version."""
         return describe_plugins(self.host, {**self.components.names, "replay": [self.format]})
@@ -503,13 +502,5 @@ class ReplayRun:
         pr = self.closure_log.write_png(out / "pr.png", f"{self.log.name}: loop closures")
         if pr is not None:
             written.append(pr)
-        written.append(write_json(out / "report.json", report))
-        written += write_run_info(
-            out,
-            self.config,
-            self.host,
-            command=self.command,
-            plugins=self.plugins(),
-            world={"name": self.log.name, "source": str(self.log)},
-        )
+        written += self.write_records(report)
         return written

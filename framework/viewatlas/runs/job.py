@@ -1,0 +1,59 @@
+"""What the jobs share: ``learn``, ``replay`` and ``navigate`` each run as a :class:`Job`.
+
+A job has a resolved configuration, a plugin host, an output folder and the command line
+that started it. It ends by writing the same records: ``report.json`` (what it measured),
+``config.toml`` and ``run.json`` (the resolved config, the seed, the plugins with their
+versions, the world or log), all atomically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from viewatlas.core.atomic import write_json
+from viewatlas.core.config import Config
+from viewatlas.host import PluginHost
+from viewatlas.runs.runinfo import write_run_info
+
+
+class Job:
+    """The skeleton of a job.
+
+    Args:
+        config: the resolved configuration.
+        out_dir: where the outputs go.
+        progress: show progress bars.
+        command: the command line, recorded in ``run.json``.
+    """
+
+    def __init__(
+        self, config: Config, out_dir: Path, *, progress: bool, command: Sequence[str]
+    ) -> None:
+        self.config = config
+        self.out_dir = out_dir
+        self.progress = progress
+        self.command = list(command)
+        self.host = PluginHost()
+
+    def plugins(self) -> dict[str, Any]:
+        """Every plugin the job used, per slot, with its distribution and version."""
+        raise NotImplementedError
+
+    def ran_on(self) -> Mapping[str, Any]:
+        """What ``run.json`` records of the world or log the job ran on."""
+        raise NotImplementedError
+
+    def write_records(self, report: Mapping[str, Any]) -> list[Path]:
+        """Write ``report.json``, ``config.toml`` and ``run.json``; return their paths."""
+        written = [write_json(self.out_dir / "report.json", dict(report))]
+        written += write_run_info(
+            self.out_dir,
+            self.config,
+            self.host,
+            command=self.command,
+            plugins=self.plugins(),
+            world=self.ran_on(),
+        )
+        return written
