@@ -1,19 +1,22 @@
 """Declared validation: input tables and plugin options as typed declarations on pydantic,
 and one formatter that turns the first error into one sentence.
 
-A model declares what a table holds: its fields, with the types below
-(:data:`Number`, :data:`Positive`, :data:`Name`, :data:`Flag`, :func:`numbers`,
-:func:`points`), and, as class variables, how messages name it (``what``) and what it
-needs (``needs``). Every type raises an error whose message is the second half of the
+A model declares what a table holds: its fields, with the types below (:data:`Number`,
+:data:`Positive`, :data:`Name`, :data:`Flag`, :func:`numbers`, :data:`Points`,
+:func:`tables`), and, as class variables, how messages name it (``what``) and what it needs
+(``needs``). Every type raises an error whose message is the second half of the
 sentence (``"must be a number, not a string"``); :func:`first_problem` puts the field's
 place in front (``"robot.start must be an array [x, y, heading_deg], not 2 items"``). So a
 check is written once, where the field is declared, and every message has the same form.
 
 Plugin options are dataclasses; a field declares its rules in its annotation with
 :func:`rule` (``Annotated[float, rule(">= 0", lambda v: v >= 0)]``, or the shared
-:data:`NonNegative`, :data:`PositiveOption`, :func:`integer`), and :func:`validate_options`
-checks an options object against them: ``"kohonen: option 'ridge' must be > 0, not 0.0."``.
-A relation between two options (one below another) stays a check of the plugin's own.
+:data:`NonNegative`, :data:`PositiveOption`, :data:`Share`, :data:`Fraction`,
+:data:`FlagOption`, :func:`integer`, :func:`one_of`), and :func:`validate_options` checks an
+options object against them: ``"inverse_memory 'kohonen': option 'ridge' must be a finite
+number > 0, not 0.0."``. A relation between two options (one below another) stays a check of
+the plugin's own. The framework's config tables declare their rules the same way
+(:func:`first_rule_broken`).
 """
 
 from __future__ import annotations

@@ -22,7 +22,8 @@ The learner sees codes, commands and compass readings only: never a pose.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -248,7 +249,7 @@ class Learner:
         self.atlas = Atlas()
         self._pending: PendingClosure | None = None
         self._closure_turn = math.radians(self.options.closure_max_turn_deg)
-        self.frozen = False
+        self._frozen = False
         self.step = -1
         self.cn: int | None = None
         self.crv: int | None = None
@@ -301,6 +302,8 @@ class Learner:
         pending, self._pending = self._pending, None
         if self.frozen:
             outcome = self._localise_frozen(code, heavy)
+        elif self.crv is None:
+            outcome = self._found_again(code)
         elif not heavy:
             outcome = self._no_heavy_change(code)
         else:
@@ -309,6 +312,25 @@ class Learner:
             outcome = self._confirm(pending, command, code) or outcome
         self._previous, self._previous_view = code, self._cv_view
         return self._finish(outcome, heavy)
+
+    @property
+    def frozen(self) -> bool:
+        """Whether the atlas is frozen: the learner then only localises, changing nothing."""
+        return self._frozen
+
+    def freeze(self) -> None:
+        """Freeze the atlas for good (navigation on a learnt model)."""
+        self._frozen = True
+
+    @contextmanager
+    def frozen_atlas(self) -> Iterator[None]:
+        """Freeze the atlas for the ``with`` block (the localisation lap), then let it learn
+        again."""
+        was, self._frozen = self._frozen, True
+        try:
+            yield
+        finally:
+            self._frozen = was
 
     @property
     def code(self) -> Code | None:
@@ -432,14 +454,29 @@ class Learner:
             return "loop-closed"
         # 3. a new neighbourhood
         previous_cn, previous_crv = self.cn, self.crv
-        nid, vid = self.atlas.new_neighbourhood(code, self.step)
-        self._cv_view = vid
-        self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, self.step))
-        self.view_added.emit(ViewAdded(vid, nid, self.step))
+        nid, vid = self._introduce(code)
         self._link(previous_cn, previous_crv, nid, vid)
         self.atlas.record_transition(previous_crv, vid, self._trail)
         self._set_location(nid, vid)
         return "new-neighbourhood"
+
+    def _found_again(self, code: Code) -> str:
+        """Learning resumes while the robot is lost (a frozen lap ended without a location):
+        a loop closure anywhere in the atlas, else a new neighbourhood with CV, unlinked."""
+        found = self.search_loop_closure(code, exclude=None)
+        if found is not None:
+            self._set_location(self.atlas.views.owner_of(found), found)
+            return "loop-closed"
+        self._set_location(*self._introduce(code))
+        return "new-neighbourhood"
+
+    def _introduce(self, code: Code) -> tuple[int, int]:
+        """A new neighbourhood with CV as its only RV (the neighbourhood's id, CV's id)."""
+        nid, vid = self.atlas.new_neighbourhood(code, self.step)
+        self._cv_view = vid
+        self.neighbourhood_created.emit(NeighbourhoodCreated(nid, vid, self.step))
+        self.view_added.emit(ViewAdded(vid, nid, self.step))
+        return nid, vid
 
     def _loop_closure(self, code: Code) -> bool:
         """Search for a loop closure of CV outside CN: close it now and return ``True``, or,

@@ -83,7 +83,7 @@ class Navigator:
     ) -> None:
         if gt.atlas is not learner.atlas:
             raise ValueError("the GT-model and the learner must share one atlas")
-        learner.frozen = True
+        learner.freeze()
         self.learner = learner
         self.gt = gt
         self.limits = limits

@@ -290,14 +290,13 @@ class LearnRun(Job):
             rng = rng_for(self.config.seed, "driver", "localisation")
             driver = RandomDriver(limits, simulator, rng, steps=LOCALISATION_STEPS)
         self.statistics.disconnect(self.learner)  # the frozen lap is not a learning lap
-        self.learner.frozen = True
         self.truth.measuring_localisation = True
         try:
-            for command in iter(lambda: driver.next_command(simulator.pose), None):
-                done, view = self.session.step(command)
-                self.learner.process(done.executed, view)
+            with self.learner.frozen_atlas():
+                for command in iter(lambda: driver.next_command(simulator.pose), None):
+                    done, view = self.session.step(command)
+                    self.learner.process(done.executed, view)
         finally:
-            self.learner.frozen = False
             self.truth.measuring_localisation = False
 
     # -- outputs ----------------------------------------------------------------------

@@ -126,12 +126,28 @@ def test_a_place_learnt_twice_is_merged_by_the_loop_surgery() -> None:
     assert learner.cn == 2
 
 
+def test_a_frozen_lap_freezes_the_atlas_only_for_its_block() -> None:
+    learner = make_learner()
+    lap = corridor(0, 3) + corridor(1, 3) + corridor(2, 3)
+    drive(learner, lap)
+    views = len(learner.atlas.views)
+    with pytest.raises(RuntimeError, match="stopped"), learner.frozen_atlas():
+        assert learner.frozen
+        for v in corridor(7, 3):  # a new place: it would be learnt, were the atlas not frozen
+            learner.process(STEP, view(*v))
+        raise RuntimeError("the lap stopped")
+    assert not learner.frozen and len(learner.atlas.views) == views
+    for v in corridor(7, 3):  # thawed: it learns the new place
+        learner.process(STEP, view(*v))
+    assert len(learner.atlas.views) > views
+
+
 def test_frozen_atlas_localises_without_changing_the_model() -> None:
     learner = make_learner()
     lap = corridor(0, 3) + corridor(1, 3) + corridor(2, 3)
     drive(learner, lap + lap)
     views, neighbourhoods = len(learner.atlas.views), len(learner.atlas)
-    learner.frozen = True
+    learner.freeze()
     outcomes = [learner.process(STEP, view(*v)).outcome for v in lap]
     assert "lost" not in outcomes
     assert (len(learner.atlas.views), len(learner.atlas)) == (views, neighbourhoods)
@@ -146,7 +162,7 @@ def test_relocalise_searches_the_whole_atlas() -> None:
     drive(learner, lap + lap)
     with pytest.raises(RuntimeError, match="frozen"):
         learner.relocalise(view(1, 1.0))
-    learner.frozen = True
+    learner.freeze()
     views = len(learner.atlas.views)
     outcome = learner.relocalise(view(1, 1.0))  # carried to the middle of place 1
     assert outcome.neighbourhood is not None and outcome.view is not None
@@ -201,7 +217,7 @@ def test_invariants_hold_after_every_step_of_any_flow(
 ) -> None:
     learner = make_learner([DropFirst(2)], hc_reference=reference, deep_surgery=deep)
     drive(learner, flow)  # check_invariants=True checks after every step
-    learner.frozen = True
+    learner.freeze()
     for v in flow[:5]:
         learner.process(STEP, view(*v))
     learner.atlas.check()
