@@ -14,9 +14,15 @@ from dataclasses import dataclass
 from typing import Any
 
 from viewatlas.core.config import build_options
-from viewatlas.core.errors import UserError
+from viewatlas.core.contracts import CommandLimits, ComponentContext
+from viewatlas.core.errors import PluginError, UserError
 from viewatlas.core.registry import Implementation
+from viewatlas.core.seeding import rng_for
+from viewatlas.host import check_contract
 from viewatlas.testing.checks import ConformanceError
+
+KIT_LIMITS = CommandLimits.for_world(100.0, 4.0, 0.03)
+"""The command limits the kit builds components with: the paper's, in a workspace of 100."""
 
 
 @dataclass(frozen=True)
@@ -67,3 +73,49 @@ def kit_options(options_type: type | None, options: object, where: str) -> Any:
         except UserError as exc:
             raise ConformanceError(f"{where}: {exc}") from None
     return options
+
+
+def component_context(slot: str, *, seed: int = 0) -> ComponentContext:
+    """The context the kit builds a view encoder, heavy-change test or inverse memory with:
+    :data:`KIT_LIMITS` and the generator ``rng_for(seed, slot)``."""
+    return ComponentContext(KIT_LIMITS, rng_for(seed, slot))
+
+
+def build(
+    impl_or_factory: Implementation | Callable[..., Any],
+    slot: str,
+    context: object,
+    options: object = None,
+    *,
+    needs: str,
+) -> Any:
+    """Build a component of ``slot`` the way a run would, for checking it.
+
+    Args:
+        impl_or_factory: a registered implementation, or a bare factory.
+        slot: its slot.
+        context: what its factory gets besides the options.
+        options: an options instance, a mapping of option values (checked like a config
+            table), or ``None`` for the defaults.
+        needs: the sentence that says what the slot's contract needs, added to the message
+            when a member is missing (``"A view encoder needs encode(view)."``).
+
+    Raises:
+        ConformanceError: the factory raised, or built something that misses a member of
+            the slot's Protocol.
+    """
+    src = source(impl_or_factory, slot)
+    opts = kit_options(src.options, options, src.where)
+    try:
+        built = src.factory(opts, context)
+    except Exception as exc:
+        raise ConformanceError(
+            f"{src.where} does not build: factory(options, context) raised "
+            f"{type(exc).__name__}: {exc}; it must build from its default options and a "
+            f"{type(context).__name__}."
+        ) from None
+    try:
+        check_contract(slot, src.where, built)
+    except PluginError as exc:
+        raise ConformanceError(f"{exc} {needs}") from None
+    return built

@@ -23,12 +23,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.contracts import BEARING, RANGE, Code, CommandLimits, ComponentContext, View
-from viewatlas.core.errors import PluginError
+from viewatlas.core.contracts import BEARING, RANGE, Code, ComponentContext, View
 from viewatlas.core.registry import Implementation
-from viewatlas.core.seeding import rng_for
-from viewatlas.host import check_contract
-from viewatlas.testing.building import kit_options, source
+from viewatlas.testing.building import build, component_context
 from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
 from viewatlas.world.world import World
@@ -108,9 +105,8 @@ def _describe(view: View, index: int) -> str:
 
 
 def make_context(*, seed: int = 0) -> ComponentContext:
-    """The :class:`ComponentContext` the kit builds encoders with (the paper's limits)."""
-    limits = CommandLimits.for_world(100.0, 4.0, 0.03)
-    return ComponentContext(limits=limits, rng=rng_for(seed, "view_encoder"))
+    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
+    return component_context("view_encoder", seed=seed)
 
 
 def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed: int = 0) -> Any:
@@ -127,21 +123,14 @@ def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed
     Raises:
         ConformanceError: the factory raised, or built something without ``encode``.
     """
-    src = source(impl_or_factory, "view_encoder")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
-    try:
-        encoder = factory(opts, make_context(seed=seed))
-    except Exception as exc:
-        raise ConformanceError(
-            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a ComponentContext."
-        ) from None
-    try:
-        check_contract("view_encoder", where, encoder)
-    except PluginError as exc:
-        raise ConformanceError(f"{exc} A view encoder needs encode(view).") from None
-    return encoder
+    built = build(
+        impl_or_factory,
+        "view_encoder",
+        make_context(seed=seed),
+        options,
+        needs="A view encoder needs encode(view).",
+    )
+    return built
 
 
 def _encode(encoder: Any, view: View, index: int) -> Code:

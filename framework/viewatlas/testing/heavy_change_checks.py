@@ -32,15 +32,11 @@ from viewatlas.core.contracts import (
     BEARING,
     RANGE,
     Code,
-    CommandLimits,
     ComponentContext,
     HeavyChange,
 )
-from viewatlas.core.errors import PluginError
 from viewatlas.core.registry import Implementation
-from viewatlas.core.seeding import rng_for
-from viewatlas.host import check_contract
-from viewatlas.testing.building import kit_options, source
+from viewatlas.testing.building import build, component_context
 from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 from viewatlas.world.world import World
 
@@ -189,9 +185,8 @@ def _describe(code: Code, index: int) -> str:
 
 
 def make_context(*, seed: int = 0) -> ComponentContext:
-    """The :class:`ComponentContext` the kit builds tests with (the paper's command limits)."""
-    limits = CommandLimits.for_world(100.0, 4.0, 0.03)
-    return ComponentContext(limits=limits, rng=rng_for(seed, "heavy_change"))
+    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
+    return component_context("heavy_change", seed=seed)
 
 
 def make_heavy_change(
@@ -211,23 +206,14 @@ def make_heavy_change(
         ConformanceError: the factory raised, or built something without ``compare`` and
             ``compare_many``.
     """
-    src = source(impl_or_factory, "heavy_change")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
-    try:
-        test = factory(opts, make_context(seed=seed))
-    except Exception as exc:
-        raise ConformanceError(
-            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a ComponentContext."
-        ) from None
-    try:
-        check_contract("heavy_change", where, test)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} A heavy-change test needs compare(a, b) and compare_many(a, others)."
-        ) from None
-    return test
+    built = build(
+        impl_or_factory,
+        "heavy_change",
+        make_context(seed=seed),
+        options,
+        needs="A heavy-change test needs compare(a, b) and compare_many(a, others).",
+    )
+    return built
 
 
 def _compare(test: Any, a: Code, b: Code, what: str) -> HeavyChange:

@@ -42,12 +42,10 @@ from viewatlas.core.contracts import (
     InverseMemory,
     Reachability,
 )
-from viewatlas.core.errors import PluginError
 from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
-from viewatlas.host import check_contract
-from viewatlas.testing.building import kit_options, source
+from viewatlas.testing.building import build, component_context
 from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
 
 MemorySource = Implementation | Callable[..., Any]
@@ -273,9 +271,8 @@ def kit_pairs(kind: str = "training", count: int | None = None) -> list[CommandP
 
 
 def make_context(*, seed: int = 0) -> ComponentContext:
-    """The :class:`ComponentContext` the kit builds memories with: the paper's limits in a
-    workspace of 100 and the generator ``rng_for(seed, "inverse_memory")``."""
-    return ComponentContext(KIT_LIMITS, rng_for(seed, "inverse_memory"))
+    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
+    return component_context("inverse_memory", seed=seed)
 
 
 def make_memory(
@@ -293,24 +290,14 @@ def make_memory(
         ConformanceError: the factory raised, or built something that is not an inverse
             memory.
     """
-    src = source(impl_or_factory, "inverse_memory")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
-    try:
-        memory = factory(opts, make_context(seed=seed))
-    except Exception as exc:
-        raise ConformanceError(
-            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a ComponentContext."
-        ) from None
-    try:
-        check_contract("inverse_memory", where, memory)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} An inverse memory needs train, estimate, reachable, state and load_state."
-        ) from None
-    result: InverseMemory = memory
-    return result
+    built: InverseMemory = build(
+        impl_or_factory,
+        "inverse_memory",
+        make_context(seed=seed),
+        options,
+        needs="An inverse memory needs train, estimate, reachable, state and load_state.",
+    )
+    return built
 
 
 def trained_memory(

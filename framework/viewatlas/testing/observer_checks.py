@@ -24,11 +24,10 @@ import numpy as np
 
 from viewatlas.core.config import load_config
 from viewatlas.core.contracts import Command
-from viewatlas.core.errors import PluginError
 from viewatlas.core.registry import Implementation
-from viewatlas.host import PluginHost, check_contract
+from viewatlas.host import PluginHost
 from viewatlas.runs.session import Session
-from viewatlas.testing.building import kit_options, source
+from viewatlas.testing.building import build, source
 from viewatlas.testing.checks import ConformanceError, slot_check
 from viewatlas.testing.sensor_checks import paper_world
 from viewatlas.world.protocols import Observer
@@ -81,22 +80,9 @@ def make_observer(
     Raises:
         ConformanceError: the factory or ``connect`` raised, or the result is not an observer.
     """
+    needs = "An observer needs connect(session) and close(out_dir)."
+    built = build(impl_or_factory, "observers", session, options, needs=needs)
     src = source(impl_or_factory, "observers")
-    opts = kit_options(src.options, options, src.where)
-    try:
-        built = src.factory(opts, session)
-    except Exception as exc:
-        raise ConformanceError(
-            f"{src.where} does not build: factory(options, session) raised "
-            f"{type(exc).__name__}: {exc}; it must build from its default options and a "
-            f"Session."
-        ) from None
-    try:
-        check_contract("observers", src.where, built)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} An observer needs connect(session) and close(out_dir)."
-        ) from None
     try:
         built.connect(session)
     except Exception as exc:
