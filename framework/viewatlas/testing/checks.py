@@ -11,7 +11,7 @@ Two kinds of checks exist:
   (:func:`check_registration`);
 * **slot checks** (:func:`slot_checks`) look at one registered implementation of a slot, for
   example one sensor. They live in one module per slot (:data:`SLOT_CHECK_MODULES`), which
-  registers them with :func:`slot_check`. Adding checks for a slot is writing functions there.
+  declares them, in order, as ``CHECKS``; :func:`slot_check` adds checks of your own.
 """
 
 from __future__ import annotations
@@ -352,7 +352,7 @@ class SlotCheck:
 
 
 SLOT_CHECKS: dict[str, list[SlotCheck]] = {slot: [] for slot in SLOTS}
-"""The checks of each slot, in the order they run. Filled by :func:`slot_check`."""
+"""The checks added to each slot with :func:`slot_check`, beyond those its module declares."""
 
 SLOT_CHECK_MODULES: dict[str, str] = {spec.name: spec.checks for spec in SLOT_SPECS}
 """The module holding each slot's checks; it is imported the first time they are needed."""
@@ -371,7 +371,8 @@ def slot_check(
     gate: bool = False,
     kind: CheckKind = "contract",
 ) -> Callable[[_R], _R]:
-    """Register the decorated ``run(implementation, world)`` as the check ``name`` of ``slot``.
+    """Add the decorated ``run(implementation, world)`` as the check ``name`` of ``slot``
+    (for checks of your own; the kit's are declared in each module's ``CHECKS``).
 
     Args:
         slot: the slot.
@@ -393,11 +394,16 @@ def slot_check(
 
 
 def slot_checks(slot: str) -> list[SlotCheck]:
-    """The checks of ``slot``, importing the module that defines them on first use."""
+    """The checks of ``slot``: those its module declares (``CHECKS``, imported on first
+    use), then those added with :func:`slot_check` (an added check replaces a declared one
+    of the same name)."""
     module = SLOT_CHECK_MODULES.get(slot)
+    declared: tuple[SlotCheck, ...] = ()
     if module is not None:
-        importlib.import_module(module)
-    return list(SLOT_CHECKS.get(slot, ()))
+        declared = getattr(importlib.import_module(module), "CHECKS", ())
+    added = {c.name: c for c in SLOT_CHECKS.get(slot, ())}
+    checks = [added.pop(c.name, c) for c in declared]
+    return checks + list(added.values())
 
 
 def check_capabilities(impl: Implementation) -> None:

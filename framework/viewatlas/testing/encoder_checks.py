@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from viewatlas.core.contracts import BEARING, RANGE, Code, ComponentContext, View
 from viewatlas.core.registry import Implementation
 from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
 from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
 from viewatlas.world.world import World
 
@@ -496,35 +496,39 @@ def check_encoder_seed_independent(
 _OneEncoderCheck = Callable[[Any, Sequence[View] | None], None]
 
 
-def _register_built(check: _OneEncoderCheck, *, kind: CheckKind = "contract") -> None:
+def _built(check: _OneEncoderCheck, *, kind: CheckKind = "contract") -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(make_encoder(impl), encoder_views(world))
 
-    slot_check("view_encoder", check.__name__, kind=kind)(run)
+    return SlotCheck("view_encoder", check.__name__, run, kind=kind)
 
 
-def _register_building(
+def _building(
     check: Callable[..., None], *, requires: tuple[str, ...] = (), gate: bool = False
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(impl, world=world)
 
-    slot_check("view_encoder", check.__name__, requires=requires, gate=gate)(run)
+    return SlotCheck("view_encoder", check.__name__, run, requires=frozenset(requires), gate=gate)
 
 
-_register_building(check_encoder_builds, gate=True)
-_register_built(check_encoder_code_shape_and_dtype)
-_register_built(check_encoder_scan_order)
-_register_built(check_encoder_repeatable)
-_register_built(check_encoder_stable_under_tiny_noise, kind="quality")
-_register_built(check_encoder_handles_no_returns)
-_register_built(check_encoder_does_not_mutate_view)
-_register_building(check_encoder_deterministic)
-_register_building(check_encoder_seed_independent, requires=("deterministic",))
+CHECKS: tuple[SlotCheck, ...] = (
+    _building(check_encoder_builds, gate=True),
+    _built(check_encoder_code_shape_and_dtype),
+    _built(check_encoder_scan_order),
+    _built(check_encoder_repeatable),
+    _built(check_encoder_stable_under_tiny_noise, kind="quality"),
+    _built(check_encoder_handles_no_returns),
+    _built(check_encoder_does_not_mutate_view),
+    _building(check_encoder_deterministic),
+    _building(check_encoder_seed_independent, requires=("deterministic",)),
+)
+"""The checks of the ``view_encoder`` slot, in the order they run."""
 
 
 __all__ = [
     "BEAMS",
+    "CHECKS",
     "FOV_DEG",
     "TINY_NOISE",
     "TINY_TOLERANCE",

@@ -46,7 +46,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, SlotCheck
 
 FilterSource = Implementation | Callable[..., Any]
 """A registered loop-filter implementation, or a bare factory ``factory(options, context)``."""
@@ -652,26 +652,30 @@ def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = N
 # -- the catalogue ---------------------------------------------------------------------------
 
 
-def _register(
+def _check(
     check: Callable[[FilterSource], None], *, requires: Iterable[str] = (), gate: bool = False
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: object) -> None:
         check(impl)
 
-    slot_check("loop_filters", check.__name__, requires=requires, gate=gate)(run)
+    return SlotCheck("loop_filters", check.__name__, run, requires=frozenset(requires), gate=gate)
 
 
-_register(check_filter_builds, gate=True)
-_register(check_filter_returns_subset)
-_register(check_filter_idempotent)
-_register(check_filter_does_not_mutate)
-_register(check_filter_handles_empty)
-_register(check_filter_needs_compass, requires=("needs-compass",))
-_register(check_filter_heading_limit, requires=("heading-filter",))
-_register(check_filter_needs_oracle, requires=("needs-oracle",))
+CHECKS: tuple[SlotCheck, ...] = (
+    _check(check_filter_builds, gate=True),
+    _check(check_filter_returns_subset),
+    _check(check_filter_idempotent),
+    _check(check_filter_does_not_mutate),
+    _check(check_filter_handles_empty),
+    _check(check_filter_needs_compass, requires=("needs-compass",)),
+    _check(check_filter_heading_limit, requires=("heading-filter",)),
+    _check(check_filter_needs_oracle, requires=("needs-oracle",)),
+)
+"""The checks of the ``loop_filters`` slot, in the order they run."""
 
 
 __all__ = [
+    "CHECKS",
     "CURRENT_HEADING_DEG",
     "CURRENT_STEP",
     "KIT_LIMITS",

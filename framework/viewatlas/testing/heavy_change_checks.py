@@ -37,7 +37,7 @@ from viewatlas.core.contracts import (
 )
 from viewatlas.core.registry import Implementation
 from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
 from viewatlas.world.world import World
 
 HeavyChangeSource = Implementation | Callable[..., Any]
@@ -601,35 +601,39 @@ def check_heavy_change_deterministic(
 _OneTestCheck = Callable[[Any, Sequence[Code] | None], None]
 
 
-def _register_built(
+def _built(
     check: _OneTestCheck, *, requires: tuple[str, ...] = (), kind: CheckKind = "contract"
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(make_heavy_change(impl), None)
 
-    slot_check("heavy_change", check.__name__, requires=requires, kind=kind)(run)
+    return SlotCheck("heavy_change", check.__name__, run, requires=frozenset(requires), kind=kind)
 
 
-def _register_building(check: Callable[..., None], *, gate: bool = False) -> None:
+def _building(check: Callable[..., None], *, gate: bool = False) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(impl)
 
-    slot_check("heavy_change", check.__name__, gate=gate)(run)
+    return SlotCheck("heavy_change", check.__name__, run, gate=gate)
 
 
-_register_building(check_heavy_change_builds, gate=True)
-_register_built(check_heavy_change_result_types)
-_register_built(check_heavy_change_self_is_not_heavy)
-_register_built(check_heavy_change_symmetric, requires=("symmetric",))
-_register_built(check_heavy_change_many_matches_single)
-_register_built(check_heavy_change_uses_the_prescription, kind="quality")
-_register_built(check_heavy_change_decision_follows_score)
-_register_built(check_heavy_change_does_not_mutate)
-_register_building(check_heavy_change_deterministic)
+CHECKS: tuple[SlotCheck, ...] = (
+    _building(check_heavy_change_builds, gate=True),
+    _built(check_heavy_change_result_types),
+    _built(check_heavy_change_self_is_not_heavy),
+    _built(check_heavy_change_symmetric, requires=("symmetric",)),
+    _built(check_heavy_change_many_matches_single),
+    _built(check_heavy_change_uses_the_prescription, kind="quality"),
+    _built(check_heavy_change_decision_follows_score),
+    _built(check_heavy_change_does_not_mutate),
+    _building(check_heavy_change_deterministic),
+)
+"""The checks of the ``heavy_change`` slot, in the order they run."""
 
 
 __all__ = [
     "BATCH",
+    "CHECKS",
     "OPS",
     "SCORE_TOLERANCE",
     "check_heavy_change_builds",

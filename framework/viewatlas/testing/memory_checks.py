@@ -46,7 +46,7 @@ from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, slot_check
+from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
 
 MemorySource = Implementation | Callable[..., Any]
 """A registered inverse-memory implementation, or a bare factory ``factory(options, context)``."""
@@ -598,25 +598,29 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
 # -- the catalogue ---------------------------------------------------------------------------
 
 
-def _register(
+def _check(
     check: Callable[[MemorySource], None], *, gate: bool = False, kind: CheckKind = "contract"
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: object) -> None:
         check(impl)
 
-    slot_check("inverse_memory", check.__name__, gate=gate, kind=kind)(run)
+    return SlotCheck("inverse_memory", check.__name__, run, gate=gate, kind=kind)
 
 
-_register(check_memory_builds, gate=True)
-_register(check_memory_deterministic)
-_register(check_memory_zero_command)
-_register(check_memory_held_out_accuracy, kind="quality")
-_register(check_memory_state_round_trip)
-_register(check_memory_does_not_mutate)
-_register(check_memory_reachability)
+CHECKS: tuple[SlotCheck, ...] = (
+    _check(check_memory_builds, gate=True),
+    _check(check_memory_deterministic),
+    _check(check_memory_zero_command),
+    _check(check_memory_held_out_accuracy, kind="quality"),
+    _check(check_memory_state_round_trip),
+    _check(check_memory_does_not_mutate),
+    _check(check_memory_reachability),
+)
+"""The checks of the ``inverse_memory`` slot, in the order they run."""
 
 
 __all__ = [
+    "CHECKS",
     "HELD_OUT_PAIRS",
     "KIT_LIMITS",
     "LANDMARKS",

@@ -28,7 +28,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.host import PluginHost
 from viewatlas.runs.session import Session
 from viewatlas.testing.building import build, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, SlotCheck
 from viewatlas.testing.sensor_checks import paper_world
 from viewatlas.world.protocols import Observer
 from viewatlas.world.world import World
@@ -225,23 +225,27 @@ def check_observer_images(impl_or_factory: ObserverLike, world: World | None = N
 # -- the catalogue -----------------------------------------------------------------------------
 
 
-def _register(
+def _check(
     check: Callable[[ObserverLike, World | None], None],
     *,
     requires: tuple[str, ...] = (),
     gate: bool = False,
-) -> None:
-    slot_check("observers", check.__name__, requires=requires, gate=gate)(check)
+) -> SlotCheck:
+    return SlotCheck("observers", check.__name__, check, requires=frozenset(requires), gate=gate)
 
 
-_register(check_observer_contract, gate=True)
-_register(check_observer_follows_a_run)
-_register(check_observer_closes_before_any_step)
-_register(check_observer_only_observes)
-_register(check_observer_images, requires=(IMAGES,))
+CHECKS: tuple[SlotCheck, ...] = (
+    _check(check_observer_contract, gate=True),
+    _check(check_observer_follows_a_run),
+    _check(check_observer_closes_before_any_step),
+    _check(check_observer_only_observes),
+    _check(check_observer_images, requires=(IMAGES,)),
+)
+"""The checks of the ``observers`` slot, in the order they run."""
 
 
 __all__ = [
+    "CHECKS",
     "DRIVE_STEPS",
     "IMAGES",
     "ObserverLike",

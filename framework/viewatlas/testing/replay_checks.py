@@ -31,7 +31,7 @@ from viewatlas.core.errors import PluginError, UserError
 from viewatlas.core.registry import Implementation
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, SlotCheck
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
 from viewatlas.world.world import World
@@ -517,31 +517,35 @@ def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = 
 _OneSourceCheck = Callable[[ReplaySource], None]
 
 
-def _register_on_sample(check: _OneSourceCheck) -> None:
+def _on_sample(check: _OneSourceCheck) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         with _scratch() as directory:
             check(make_replay(impl, write_sample(impl, directory)))
 
-    slot_check("replay", check.__name__, requires=(SAMPLE,))(run)
+    return SlotCheck("replay", check.__name__, run, requires=frozenset({SAMPLE}))
 
 
-def _register_building(
+def _building(
     check: Callable[[ReplaySourceLike], None], *, requires: tuple[str, ...] = (), gate: bool = False
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(impl)
 
-    slot_check("replay", check.__name__, requires=requires, gate=gate)(run)
+    return SlotCheck("replay", check.__name__, run, requires=frozenset(requires), gate=gate)
 
 
-_register_building(check_replay_contract, requires=(SAMPLE,), gate=True)
-_register_on_sample(check_replay_scans)
-_register_on_sample(check_replay_repeatable)
-_register_building(check_replay_missing_file)
-_register_building(check_replay_malformed, requires=(SAMPLE,))
+CHECKS: tuple[SlotCheck, ...] = (
+    _building(check_replay_contract, requires=(SAMPLE,), gate=True),
+    _on_sample(check_replay_scans),
+    _on_sample(check_replay_repeatable),
+    _building(check_replay_missing_file),
+    _building(check_replay_malformed, requires=(SAMPLE,)),
+)
+"""The checks of the ``replay`` slot, in the order they run."""
 
 
 __all__ = [
+    "CHECKS",
     "MIN_SAMPLE_SCANS",
     "MISSING_NAME",
     "SAMPLE",

@@ -29,7 +29,7 @@ from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
-from viewatlas.testing.checks import ConformanceError, slot_check
+from viewatlas.testing.checks import ConformanceError, SlotCheck
 from viewatlas.world.compass import Compass
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import Sensor, SensorContext, SensorInfo
@@ -751,42 +751,46 @@ _OneSensorCheck = Callable[[Sensor, NDArray[np.float64] | None], None]
 _BuildingCheck = Callable[..., None]
 
 
-def _register_built(check: _OneSensorCheck, *, gate: bool = False) -> None:
+def _built(check: _OneSensorCheck, *, gate: bool = False) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(make_sensor(impl, world=world), sensor_poses(world))
 
-    slot_check("sensor", check.__name__, gate=gate)(run)
+    return SlotCheck("sensor", check.__name__, run, gate=gate)
 
 
-def _register_building(
+def _building(
     check: _BuildingCheck, *, requires: Iterable[str] = (), gate: bool = False
-) -> None:
+) -> SlotCheck:
     def run(impl: Implementation, world: World | None) -> None:
         check(impl, world=world)
 
-    slot_check("sensor", check.__name__, requires=requires, gate=gate)(run)
+    return SlotCheck("sensor", check.__name__, run, requires=frozenset(requires), gate=gate)
 
 
 def _run_info(impl: Implementation, world: World | None) -> None:
     check_sensor_info(make_sensor(impl, world=world))
 
 
-_register_building(check_sensor_builds, gate=True)
-slot_check("sensor", "check_sensor_info", gate=True)(_run_info)
-_register_built(check_sensor_view_shape_and_dtype)
-_register_built(check_sensor_bearings_increasing)
-_register_built(check_sensor_no_nan)
-_register_building(check_sensor_no_return_declared)
-_register_built(check_sensor_compass)
-_register_building(check_sensor_deterministic)
-_register_building(check_sensor_seed_independent, requires=("deterministic",))
-_register_built(check_sensor_does_not_mutate_input)
-_register_built(check_sensor_views_stay_unchanged)
-_register_building(check_sensor_batch_matches_single, requires=("batch",))
+CHECKS: tuple[SlotCheck, ...] = (
+    _building(check_sensor_builds, gate=True),
+    SlotCheck("sensor", "check_sensor_info", _run_info, gate=True),
+    _built(check_sensor_view_shape_and_dtype),
+    _built(check_sensor_bearings_increasing),
+    _built(check_sensor_no_nan),
+    _building(check_sensor_no_return_declared),
+    _built(check_sensor_compass),
+    _building(check_sensor_deterministic),
+    _building(check_sensor_seed_independent, requires=("deterministic",)),
+    _built(check_sensor_does_not_mutate_input),
+    _built(check_sensor_views_stay_unchanged),
+    _building(check_sensor_batch_matches_single, requires=("batch",)),
+)
+"""The checks of the ``sensor`` slot, in the order they run."""
 
 
 __all__ = [
     "BATCH_TOLERANCE",
+    "CHECKS",
     "check_sensor_batch_matches_single",
     "check_sensor_builds",
     "check_sensor_compass",
