@@ -515,7 +515,6 @@ def statistics_figure(statistics: LapStatistics, *, dpi: float = 100.0) -> Figur
 
 __all__ = [
     "beam_ends",
-    "obstacle_colours",
     "range_figure",
     "robot_triangle",
     "save_figure",

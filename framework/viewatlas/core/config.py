@@ -22,6 +22,7 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, create_model
 
 from viewatlas.core.errors import ConfigError
+from viewatlas.core.files import read_text
 from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
 from viewatlas.core.validation import (
     NonNegative,
@@ -170,12 +171,7 @@ def config_over_defaults(data: Mapping[str, Any], source: str) -> Config:
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"config file {path} does not exist.") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"config file {path} cannot be read: {exc}.") from None
+    text = read_text(path, "config file", ConfigError)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -94,7 +94,9 @@ def signed_area(polygon: ArrayLike) -> float:
 
 def polygon_distance(polygon: ArrayLike, point: tuple[float, float]) -> float:
     """The signed distance from ``point`` to a polygon's boundary: positive inside, negative
-    outside, zero on an edge (OpenCV's ``pointPolygonTest``).
+    outside, zero on an edge (OpenCV's ``pointPolygonTest``). ``polygon`` is ``(n, 2)``
+    vertices, or the same as a float32 ``(n, 1, 2)`` contour, used as it is (convert once for
+    tests repeated every step).
 
     >>> polygon_distance([(0, 0), (4, 0), (4, 4), (0, 4)], (1.0, 2.0))
     1.0

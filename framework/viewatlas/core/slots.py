@@ -25,7 +25,6 @@ class SlotSpec:
 
     Attributes:
         name: the slot's name, the config table that selects its implementations.
-        hook: the registration hook plugins implement to fill the slot's registry.
         protocol_ref: ``"module:attribute"`` of the Protocol every component satisfies.
         context_ref: ``"module:attribute"`` of what a factory gets besides its options.
         many: whether a configuration names an ordered list of implementations, not one.
@@ -35,13 +34,17 @@ class SlotSpec:
     """
 
     name: str
-    hook: str
     protocol_ref: str
     context_ref: str
     many: bool
     capabilities: frozenset[str]
     checks: str
     summary: str
+
+    @property
+    def hook(self) -> str:
+        """The registration hook plugins implement to fill the slot's registry."""
+        return f"viewatlas_register_{self.name}"
 
     def protocol(self) -> type:
         """The Protocol every component of this slot satisfies (imported on first use)."""
@@ -65,7 +68,6 @@ _KIT = "viewatlas.testing"
 SLOT_SPECS: tuple[SlotSpec, ...] = (
     SlotSpec(
         "sensor",
-        "viewatlas_register_sensor",
         f"{_WORLD}:Sensor",
         f"{_WORLD}:SensorContext",
         many=False,
@@ -75,7 +77,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "view_encoder",
-        "viewatlas_register_view_encoder",
         f"{_CORE}:ViewEncoder",
         f"{_CORE}:ComponentContext",
         many=False,
@@ -85,7 +86,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "heavy_change",
-        "viewatlas_register_heavy_change",
         f"{_CORE}:HeavyChangeTest",
         f"{_CORE}:ComponentContext",
         many=False,
@@ -95,7 +95,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "inverse_memory",
-        "viewatlas_register_inverse_memory",
         f"{_CORE}:InverseMemory",
         f"{_CORE}:ComponentContext",
         many=False,
@@ -105,7 +104,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "loop_filters",
-        "viewatlas_register_loop_filters",
         f"{_CORE}:LoopFilter",
         f"{_CORE}:LoopFilterContext",
         many=True,
@@ -115,7 +113,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "observers",
-        "viewatlas_register_observers",
         f"{_WORLD}:Observer",
         "viewatlas.runs.session:Session",
         many=True,
@@ -125,7 +122,6 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
     ),
     SlotSpec(
         "replay",
-        "viewatlas_register_replay",
         f"{_WORLD}:ReplaySource",
         f"{_WORLD}:ReplayContext",
         many=False,

@@ -168,6 +168,12 @@ def place(loc: tuple[int | str, ...]) -> str:
     return text
 
 
+def _problem_of(error: ErrorDetails) -> str:
+    """The second half of the sentence: a rule's own words, or pydantic's for a type this
+    module does not declare."""
+    return str(error["msg"]) if error["type"] == "problem" else f"is invalid: {error['msg']}"
+
+
 def _table_at(model: type[Table], loc: tuple[int | str, ...]) -> type[Table]:
     """The model of the table that holds the field at ``loc``."""
     for part in loc[:-1]:
@@ -188,8 +194,6 @@ def _sentence(model: type[Table], error: ErrorDetails) -> str:
     where = place(loc)
     table = _table_at(model, loc)
     kind_ = error["type"]
-    if kind_ == "problem":
-        return f"{where} {error['msg']}."
     if kind_ == "missing":
         return f"{where} is missing; {table.needs}."
     if kind_ == "extra_forbidden":
@@ -203,7 +207,7 @@ def _sentence(model: type[Table], error: ErrorDetails) -> str:
         return f"unknown key {where!r} in {what}; {hint}"
     if kind_ == "model_type":
         return f"{where} must be a table, not {kind(error['input'])}."
-    return f"{where}: {error['msg']}."  # a type this module does not declare
+    return f"{where} {_problem_of(error)}."
 
 
 def first_rule_broken(model: type[BaseModel], data: object) -> tuple[str, str] | None:
@@ -214,8 +218,7 @@ def first_rule_broken(model: type[BaseModel], data: object) -> tuple[str, str] |
         model.model_validate(data)
     except ValidationError as exc:
         error = exc.errors()[0]
-        problem = error["msg"] if error["type"] == "problem" else f"is invalid: {error['msg']}"
-        return place(tuple(error["loc"])), problem
+        return place(tuple(error["loc"])), _problem_of(error)
     return None
 
 
@@ -341,10 +344,8 @@ def validate_options(options: object, where: str, *, table: str | None = None) -
         try:
             adapter.validate_python(getattr(options, name))
         except ValidationError as exc:
-            error = exc.errors()[0]
-            problem = error["msg"] if error["type"] == "problem" else f"is invalid: {error['msg']}"
             subject = f"{table}.{name}" if table else f"{where}: option {name!r}"
-            raise ConfigError(f"{subject} {problem}.") from None
+            raise ConfigError(f"{subject} {_problem_of(exc.errors()[0])}.") from None
 
 
 __all__ = [

@@ -16,6 +16,7 @@ from typing import Any
 from viewatlas import __version__
 from viewatlas.core.atomic import write_text
 from viewatlas.core.errors import UserError
+from viewatlas.core.files import read_text
 
 MODEL_FORMAT = "viewatlas-model"
 MODEL_VERSION = 1
@@ -72,12 +73,7 @@ def load_model(path: Path | str) -> Model:
     path = Path(path)
     if path.is_dir():
         path = path / MODEL_FILE
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelError(f"model file {path} does not exist.") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(f"model file {path} cannot be read: {exc}.") from None
+    text = read_text(path, "model file", ModelError)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

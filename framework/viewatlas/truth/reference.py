@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.errors import LogError
+from viewatlas.core.files import read_text
 from viewatlas.world.protocols import Scan
 
 TIMESTAMP_TOLERANCE = 1e-3
@@ -83,12 +84,7 @@ def read_reference(path: Path) -> Reference:
     Raises:
         LogError: the file is missing, unreadable, or a line is malformed (naming the line).
     """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise LogError(f"reference {path} does not exist.") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LogError(f"reference {path} cannot be read: {exc}.") from None
+    text = read_text(path, "reference", LogError)
     rows: dict[int, tuple[float, float, float, float]] = {}
     numbers: dict[int, int] = {}
     kinds: Counter[str] = Counter()

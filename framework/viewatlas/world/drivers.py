@@ -24,6 +24,7 @@ import numpy as np
 from viewatlas.core.config import DEFAULT_SOURCE, SET_SOURCE, Config
 from viewatlas.core.contracts import Command, CommandLimits
 from viewatlas.core.errors import CommandError, ConfigError
+from viewatlas.core.files import read_text
 from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.seeding import rng_for
 from viewatlas.world.pose import Pose
@@ -409,12 +410,7 @@ class ScriptDriver:
 
     def __init__(self, path: Path | str, limits: CommandLimits, *, steps: int = 0) -> None:
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise CommandError(f"command script {path} does not exist.") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise CommandError(f"command script {path} cannot be read: {exc}.") from None
+        text = read_text(path, "command script", CommandError)
         self._init(text.splitlines(), limits, str(path), steps)
 
     @classmethod

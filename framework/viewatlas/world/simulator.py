@@ -77,6 +77,10 @@ class Simulator:
         self._normal: NDArray[np.float64] = (
             np.column_stack([-self._d[:, 1], self._d[:, 0]]) / (length[:, None])
         )
+        # The obstacles as OpenCV contours, converted once: the inside test runs every step.
+        self._contours = [
+            np.asarray(p, dtype=np.float32).reshape(-1, 1, 2) for p in world.obstacles
+        ]
         first = world.robot.start if start is None else start
         self._check_free(first, "start pose")
         self._pose = _normalised(first)
@@ -242,7 +246,7 @@ class Simulator:
         dist2 = (wx - lam * dx) ** 2 + (wy - lam * dy) ** 2
         if float(dist2.min()) < self.radius * self.radius:
             return True
-        return any(polygon_distance(polygon, (x, y)) > 0.0 for polygon in self.world.obstacles)
+        return any(polygon_distance(contour, (x, y)) > 0.0 for contour in self._contours)
 
 
 def _normalised(pose: Pose) -> Pose:
