@@ -636,13 +636,6 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         progress=not args.quiet,
         command=["viewatlas", *args.argv],
     )
-    run.read()
-    if not run.has_reference():
-        print(
-            f"note: {log} has no reference poses; ground-truth figures are not computed "
-            "(give --reference FILE)",
-            file=sys.stderr,
-        )
     written = run.run()
     if not args.quiet:
         report = run.report()

@@ -243,6 +243,7 @@ def test_navigate_reaches_goals_and_reports(
     assert report["success_rate"] >= 0.6  # 0.9 and more on 10-lap models (docs/navigation.md)
     assert 0.0 < report["spl"] <= report["success_rate"]
     assert (out / "routes.png").stat().st_size > 10_000
+    assert list(report["stage_seconds"]) == ["navigation", "images"]
     assert json.loads((out / "run.json").read_text())["seed"] == 3
 
 

@@ -58,6 +58,10 @@ def test_learn_writes_every_output(three_laps: Path) -> None:
     assert report["laps"] == 3 and report["plugins"]["view_encoder"] == "singular-points"
     assert report["neighbourhoods_active"] == int(rows[-1][5])
     assert report["views"] == int(rows[-1][2])
+    # one sequence of stages, each timed
+    stages = report["stage_seconds"]
+    assert list(stages) == ["training", "learning", "writing", "evaluation", "images"]
+    assert all(seconds >= 0.0 for seconds in stages.values()) and stages["learning"] > 0.0
 
 
 def test_learning_the_paper_loop_recognises_the_route(three_laps: Path) -> None:

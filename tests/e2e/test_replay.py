@@ -171,6 +171,8 @@ def test_replay_of_the_intel_log(replayed: Path) -> None:
     ):
         assert key in report
     assert report["scans"] == 910
+    assert list(report["stage_seconds"]) == ["reading", "training", "learning", "writing", "images"]
+    assert report["scans_per_second"] > 0.0
     assert report["thresholds"]["distance_m"] == 1.0
     assert report["thresholds"]["heading_deg"] == pytest.approx(30.0)
     assert report["loop_closures"] >= 1

@@ -1,14 +1,17 @@
 """What the jobs share: ``learn``, ``replay`` and ``navigate`` each run as a :class:`Job`.
 
 A job has a resolved configuration, a plugin host, an output folder and the command line
-that started it. It ends by writing the same records: ``report.json`` (what it measured),
+that started it. It runs as one sequence of named stages (:meth:`Job.stages`: for ``learn``,
+training, learning, writing, evaluation and images), each timed into ``stage_seconds``, and
+ends by writing the same records: ``report.json`` (what it measured, with ``stage_seconds``),
 ``config.toml`` and ``run.json`` (the resolved config, the seed, the plugins with their
 versions, the world or log), all atomically.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +19,10 @@ from viewatlas.core.atomic import write_json
 from viewatlas.core.config import Config
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import write_run_info
+
+Stage = tuple[str, Callable[[], Sequence[Path] | None]]
+"""A stage of a job: its name in ``stage_seconds``, and what runs it (returning the files it
+wrote, if any)."""
 
 
 class Job:
@@ -36,6 +43,29 @@ class Job:
         self.progress = progress
         self.command = list(command)
         self.host = PluginHost()
+        self.stage_seconds: dict[str, float] = {}
+        """The wall-clock seconds of each stage run so far, by name."""
+
+    def stages(self) -> list[Stage]:
+        """The job's stages, in the order they run."""
+        raise NotImplementedError
+
+    def report(self) -> dict[str, Any]:
+        """What the job measured, for ``report.json``."""
+        raise NotImplementedError
+
+    def run(self) -> list[Path]:
+        """Run every stage in order, timing each, then write the records (``report.json``
+        with ``stage_seconds``, ``config.toml``, ``run.json``); return the files written."""
+        written: list[Path] = []
+        for name, stage in self.stages():
+            started = time.perf_counter()
+            written += stage() or ()
+            seconds = time.perf_counter() - started
+            self.stage_seconds[name] = self.stage_seconds.get(name, 0.0) + seconds
+        report = self.report()
+        report["stage_seconds"] = {k: round(v, 3) for k, v in self.stage_seconds.items()}
+        return written + self.write_records(report)
 
     def plugins(self) -> dict[str, Any]:
         """Every plugin the job used, per slot, with its distribution and version."""

@@ -39,7 +39,7 @@ from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runs.job import Job
+from viewatlas.runs.job import Job, Stage
 from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_record
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
@@ -175,6 +175,7 @@ class LearnRun(Job):
         self.statistics.connect(self.learner)
         self.session.connect_observers(self.learner, self.truth)
         self.memory_figures: dict[str, Any] = {}
+        self.driver: Driver | None = None
         self.learning_seconds = 0.0
         self.learning_steps = 0
         self.learnt_steps = 0  # the learner's steps before the localisation lap
@@ -182,7 +183,7 @@ class LearnRun(Job):
     # -- stages -----------------------------------------------------------------------
 
     def train_memory(self) -> None:
-        """Stage 1: train the inverse memory on random pairs; measure it on held-out ones."""
+        """Train the inverse memory on random pairs; measure it on held-out ones."""
         table = self.config.data["training"]
         encoder, memory = self.components.encoder, self.components.memory
         seed, session = self.config.seed, self.session
@@ -232,14 +233,22 @@ class LearnRun(Job):
                 break
             self.session.step(command)
 
-    def learn(self) -> None:
-        """Stages 1 and 2: train (or restore), then drive and learn until the driver stops."""
-        driver = make_driver(self.config, self.world, self.session.simulator, self.session.limits)
+    def prepare(self) -> None:
+        """Stage "training": train the memory and start the learner, or restore both from the
+        model to resume."""
+        self.driver = make_driver(
+            self.config, self.world, self.session.simulator, self.session.limits
+        )
         if self.model is not None:
-            self._restore(driver)
+            self._restore(self.driver)
         else:
             self.train_memory()
             self.learner.start(self.session.sense())
+
+    def learn(self) -> None:
+        """Stage "learning": drive and learn until the driver stops."""
+        driver = self.driver
+        assert driver is not None, "prepare() makes the driver"
         laps_target = self.config.data["driver"]["laps"] if isinstance(driver, LoopDriver) else 0
         steps_target = self.config.data["driver"]["steps"]
         total = steps_target or None
@@ -278,7 +287,8 @@ class LearnRun(Job):
         self.learnt_steps = self.learner.step
 
     def localise(self) -> None:
-        """Stage 3: one more lap (or LOCALISATION_STEPS steps) with the atlas frozen."""
+        """Stage "evaluation": one more lap (or LOCALISATION_STEPS steps) with the atlas
+        frozen."""
         if not self.config.data["evaluation"]["localisation_lap"]:
             return
         limits, simulator = self.session.limits, self.session.simulator
@@ -367,18 +377,25 @@ class LearnRun(Job):
         report["plugins"]["sensor"] = self.config.selected("sensor")[0]
         return report
 
-    def run(self) -> list[Path]:
-        """All stages; returns the files written."""
-        self.learn()
-        written = [
-            self.save_model(),
-            self.statistics.write_csv(self.out_dir / "stats.csv"),
-            save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png"),
+    def stages(self) -> list[Stage]:
+        """Training (or restoring), learning, writing the model (the state before the
+        localisation lap), evaluation, images."""
+        return [
+            ("training", self.prepare),
+            ("learning", self.learn),
+            ("writing", self.write_learnt),
+            ("evaluation", self.localise),
+            ("images", self.draw),
         ]
-        self.localise()
-        written += self.write_records(self.report())
-        written += self.session.close(self.out_dir)
-        return written
+
+    def write_learnt(self) -> list[Path]:
+        """Stage "writing": ``model.json`` and ``stats.csv``."""
+        return [self.save_model(), self.statistics.write_csv(self.out_dir / "stats.csv")]
+
+    def draw(self) -> list[Path]:
+        """Stage "images": ``stats.png`` and the observers' files."""
+        figure = save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png")
+        return [figure, *self.session.close(self.out_dir)]
 
 
 def _resumed_config(config: Config, model: Model) -> Config:

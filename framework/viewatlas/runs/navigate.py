@@ -31,7 +31,7 @@ from viewatlas.learning.geography import GTModel, gt_model
 from viewatlas.learning.learner import LearnerOptions
 from viewatlas.learning.model import Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
-from viewatlas.runs.job import Job
+from viewatlas.runs.job import Job, Stage
 from viewatlas.runs.learn import build_components
 from viewatlas.runs.runinfo import world_record
 from viewatlas.runs.session import Session
@@ -294,12 +294,19 @@ class NavigationRun(Job):
             "trials_detail": [asdict(t) for t in results],
         }
 
-    def run(self) -> list[Path]:
-        """All trials, then ``report.json``, ``routes.png`` and the run records."""
+    def stages(self) -> list[Stage]:
+        """Navigation (every trial), then images."""
+        return [("navigation", self.navigate), ("images", self.draw)]
+
+    def navigate(self) -> None:
+        """Stage "navigation": run every trial."""
         self.run_trials()
-        report = self.report()
-        written = self.write_records(report)
+
+    def draw(self) -> list[Path]:
+        """Stage "images": ``routes.png``, the first trials' paths and goals."""
         drawn = min(DRAWN_TRIALS, len(self.results))
+        successes = sum(t.success for t in self.results)
+        rate = successes / len(self.results) if self.results else float("nan")
         fig = routes_figure(
             self.world,
             self.paths[:drawn],
@@ -307,11 +314,10 @@ class NavigationRun(Job):
             [t.success for t in self.results[:drawn]],
             title=(
                 f"{self.world.name}: {drawn} of {len(self.results)} trials, success rate "
-                f"{report['success_rate']:.2f}"
+                f"{rate:.2f}"
             ),
         )
-        written.append(save_figure(fig, self.out_dir / "routes.png"))
-        return written
+        return [save_figure(fig, self.out_dir / "routes.png")]
 
     def plugins(self) -> dict[str, Any]:
         """The plugins of the model navigated with, as the model records them."""

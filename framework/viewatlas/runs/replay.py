@@ -26,7 +26,7 @@ scan without a pose in a partial reference is unknown to :class:`ReplayTruth`, n
 from __future__ import annotations
 
 import math
-import time
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +53,7 @@ from viewatlas.learning.geography import Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, save_model
 from viewatlas.learning.statistics import LapStatistics
-from viewatlas.runs.job import Job
+from viewatlas.runs.job import Job, Stage
 from viewatlas.runs.learn import build_components
 from viewatlas.runs.runinfo import describe_plugins
 from viewatlas.runs.training import memory_error
@@ -269,32 +269,52 @@ class ReplayRun(Job):
             "replay", self.format, table, ReplayContext(log, skip_bad)
         )
         self.scans: list[Scan] = []
-        self.seconds: dict[str, float] = {}
+        self.codes: list[Any] = []
+        self.commands: list[Command] = []
         self.memory_figures: dict[str, Any] = {}
         self.reference_info: dict[str, Any] | None = None
         """``report.json``'s ``reference``: where the poses came from; ``None`` without any."""
 
     def read(self) -> list[Scan]:
-        """Stage 1: read every scan of the log.
+        """Read every scan of the log, once.
 
         Raises:
             LogError: the log is malformed (without ``skip_bad``), or holds fewer than two
                 scans.
         """
-        started = time.perf_counter()
+        if self.scans:
+            return self.scans
         with tqdm(unit="scan", desc="reading", disable=not self.progress) as bar:
             for scan in self.source.scans():
                 self.scans.append(scan)
                 bar.update(1)
         if len(self.scans) < 2:
             raise LogError(f"log {self.log} holds {len(self.scans)} scans; replay needs two.")
-        self.seconds["read"] = time.perf_counter() - started
         return self.scans
 
-    def run(self) -> list[Path]:
-        """All stages; returns the files written."""
-        if not self.scans:
-            self.read()
+    def stages(self) -> list[Stage]:
+        """Reading, training, learning, writing the model, images."""
+        return [
+            ("reading", self.read_log),
+            ("training", self.prepare),
+            ("learning", self.learn),
+            ("writing", self.write_learnt),
+            ("images", self.draw),
+        ]
+
+    def read_log(self) -> None:
+        """Stage "reading": read the log, and say on stderr when it has no reference poses."""
+        self.read()
+        if not self.has_reference():
+            print(
+                f"note: {self.log} has no reference poses; ground-truth figures are not "
+                "computed (give --reference FILE)",
+                file=sys.stderr,
+            )
+
+    def prepare(self) -> None:
+        """Stage "training": check the scans, derive the command limits from the log, build
+        the components, encode every scan once and train the memory on consecutive pairs."""
         # Degenerate input (viewatlas.world.log_checks): warned on stderr, kept in report.json.
         evidence = beam_evidence_of(self.source)
         self.warnings = inspect_scans(self.scans, evidence=evidence)
@@ -304,9 +324,9 @@ class ReplayRun(Job):
             "beam_convention": None if evidence is None else evidence.to_dict(),
         }
         recorded = self.config.data["recorded"]
-        commands = [command_of(s.odometry) for s in self.scans[1:]]
+        self.commands = [command_of(s.odometry) for s in self.scans[1:]]
         self.limits = log_limits(
-            commands,
+            self.commands,
             recorded["limit_quantile"],
             recorded["limit_margin"],
             CommandLimits(math.radians(recorded["min_turn_deg"]), recorded["min_move"]),
@@ -320,10 +340,8 @@ class ReplayRun(Job):
         )
         components = build_components(self.config, self.host, self.limits, None)
         self.components = components
-        started = time.perf_counter()
-        codes = [components.encoder.encode(s.view) for s in self.scans]
-        self._train(codes, commands, int(recorded["held_out_every"]))
-        self.seconds["train"] = time.perf_counter() - started
+        self.codes = [components.encoder.encode(s.view) for s in self.scans]
+        self._train(self.codes, self.commands, int(recorded["held_out_every"]))
         options = LearnerOptions(**self.config.data["learner"])
         self.learner = components.make_learner(options)
         self.truth.connect(self.learner)
@@ -336,21 +354,22 @@ class ReplayRun(Job):
         self.closure_log.connect(self.learner)
         self.statistics = LapStatistics()
         self.statistics.connect(self.learner)
-        started = time.perf_counter()
-        lap = int(recorded["lap_scans"])
+
+    def learn(self) -> None:
+        """Stage "learning": every scan's code and command through the learner."""
+        lap = int(self.config.data["recorded"]["lap_scans"])
         self.learner.start(self.scans[0].view)
         with tqdm(
             total=len(self.scans) - 1, unit="scan", desc="learning", disable=not self.progress
         ) as bar:
             # The codes of the memory's training serve the learner too: each scan is encoded once.
-            for k, (code, command) in enumerate(zip(codes[1:], commands, strict=True), 1):
+            pairs = zip(self.codes[1:], self.commands, strict=True)
+            for k, (code, command) in enumerate(pairs, 1):
                 self.learner.process_code(command, code)
                 if k % lap == 0:
                     self.statistics.end_lap()
                 bar.update(1)
         self.statistics.finish()
-        self.seconds["learn"] = time.perf_counter() - started
-        return self.write()
 
     def has_reference(self) -> bool:
         """Whether a scan read so far has a reference pose, or a reference file was given."""
@@ -439,8 +458,8 @@ class ReplayRun(Job):
         }
         report.update(self.memory_figures)
         report.update(self.log_checks)
-        report["seconds"] = dict(self.seconds)
-        report["scans_per_second"] = (len(self.scans) - 1) / max(self.seconds["learn"], 1e-9)
+        learning = self.stage_seconds.get("learning")
+        report["scans_per_second"] = (len(self.scans) - 1) / learning if learning else None
         report["plugins"] = {slot: ",".join(n) for slot, n in self.components.names.items()}
         report["plugins"]["replay"] = self.format
         return report
@@ -453,9 +472,8 @@ class ReplayRun(Job):
         """Every plugin used, per slot, with its distribution and version."""
         return describe_plugins(self.host, {**self.components.names, "replay": [self.format]})
 
-    def write(self) -> list[Path]:
-        """Write the model, the statistics, ``replay.png``, ``atlas.png``, ``range.png``,
-        ``report.json`` and the run records."""
+    def write_learnt(self) -> list[Path]:
+        """Stage "writing": the model, ``stats.csv`` and ``closures.csv``."""
         atlas = self.learner.atlas
         run = {"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures}
         geography = Geography.automatic(atlas, self.config.seed)
@@ -463,11 +481,18 @@ class ReplayRun(Job):
             self.learner, self.config, self.host, self.plugins(), run, geography
         )
         out = self.out_dir
-        written = [
+        return [
             save_model(out / MODEL_FILE, model),
             self.statistics.write_csv(out / "stats.csv"),
-            save_figure(statistics_figure(self.statistics), out / "stats.png"),
+            self.closure_log.write_csv(out / "closures.csv"),
         ]
+
+    def draw(self) -> list[Path]:
+        """Stage "images": ``stats.png``, ``replay.png``, ``atlas.png``, ``range.png`` and
+        ``pr.png``."""
+        atlas = self.learner.atlas
+        out = self.out_dir
+        written = [save_figure(statistics_figure(self.statistics), out / "stats.png")]
         steps = atlas.views.steps
         # Without a reference pose, the dead-reckoned odometry is all there is to draw.
         odometry = self.reference_info is None
@@ -476,7 +501,6 @@ class ReplayRun(Job):
             (*trajectory[atlas.views.step_of(sv), :2], *trajectory[atlas.views.step_of(tv), :2])
             for _, sv, _, tv in atlas.links()
         ]
-        report = self.report()
         fig = trajectory_figure(
             trajectory,
             reference_views=trajectory[steps],
@@ -484,7 +508,7 @@ class ReplayRun(Job):
             links=np.asarray(links, dtype=np.float64).reshape(-1, 4),
             title=(
                 f"{self.log.name}: {len(atlas.views)} RVs in {len(atlas)} neighbourhoods, "
-                f"{report['loop_closures']} loop closures"
+                f"{self.truth.report()['loop_closures']} loop closures"
                 + ("\ndead-reckoned odometry: the log has no reference poses" if odometry else "")
             ),
             frame="odometry" if odometry else "reference",
@@ -498,9 +522,7 @@ class ReplayRun(Job):
         last = self.scans[-1]
         fig = range_figure(last.view, title=f"{self.log.name}: the last scan ({last.where})")
         written.append(save_figure(fig, out / "range.png"))
-        written.append(self.closure_log.write_csv(out / "closures.csv"))
         pr = self.closure_log.write_png(out / "pr.png", f"{self.log.name}: loop closures")
         if pr is not None:
             written.append(pr)
-        written += self.write_records(report)
         return written
