@@ -213,13 +213,16 @@ class SingularPoints:
         n = bearings.shape[0]
         fov = float(bearings[-1] - bearings[0]) if n else 0.0
         max_range = float(view.max_range)
+        # With no singular point, a code that keeps outlines keeps an empty one: a test that
+        # compares outlines then sees "nothing in sight", not "this encoder keeps none".
+        empty = None if not o.outline_points else np.empty((0, 2), dtype=np.float32)
         if n < 4:
-            return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass)
+            return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass, empty)
         beams = self._beams_of(bearings)
         raw = np.asarray(view.ranges, dtype=np.float64)
         ret = raw < max_range  # inf and NaN compare False: no-returns
         if not ret.any():
-            return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass)
+            return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass, empty)
         r = np.where(ret, raw, max_range)
         x = r * beams.cos
         y = r * beams.sin

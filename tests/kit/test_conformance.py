@@ -4,7 +4,6 @@ its author needs (the broken plugins are in ``tests/broken_plugins``, one defect
 from __future__ import annotations
 
 import importlib
-import inspect
 import io
 import os
 import re
@@ -29,13 +28,13 @@ from viewatlas.host import PluginHost
 from viewatlas.testing import (
     ConformanceError,
     check_plugin,
-    make_sensor,
     parametrize_with_checks,
     registered_implementations,
     run_cli,
-    sensor_poses,
+    sensor_checks,
 )
-from viewatlas.testing.sensor_checks import world_scene
+from viewatlas.testing.samples import sensor_poses, world_scene
+from viewatlas.testing.sensor_checks import SensorKit
 from viewatlas.world.world import World
 
 EXAMPLE = ROOT / "docs" / "example_plugin"
@@ -176,14 +175,11 @@ def test_check_plugin_fails_exactly_the_checks_the_defect_breaks(module: str) ->
 
 def _plain_call(module: types.ModuleType, check: str) -> None:
     """Call the public check function ``check`` the way a plugin author would."""
-    function = getattr(kit, check)
     if check in ("check_hookimpls", "check_registration"):
-        function(module)
+        getattr(kit, check)(module)
         return
-    registries = registered_implementations(module)
-    (impl,) = list(registries["sensor"])
-    first = next(iter(inspect.signature(function).parameters))
-    function(make_sensor(impl) if first == "sensor" else impl)
+    (impl,) = list(registered_implementations(module)["sensor"])
+    getattr(sensor_checks, check)(impl, SensorKit())
 
 
 @pytest.mark.parametrize(
@@ -198,7 +194,9 @@ def test_plain_check_raises_conformance_error_with_the_message(module: str, chec
 
 def test_conformance_error_is_an_assertion_error() -> None:
     with pytest.raises(AssertionError, match="dtype float32"):
-        kit.check_sensor_view_shape_and_dtype(make_sensor(float32_ranges.Broken, RingOptions()))
+        sensor_checks.check_sensor_view_shape_and_dtype(
+            float32_ranges.Broken, SensorKit(options=RingOptions())
+        )
 
 
 def test_a_failed_build_skips_the_later_checks_and_says_why() -> None:
@@ -250,12 +248,23 @@ def test_check_poses_are_fixed_collision_free_and_include_unwrapped_headings(
     assert sensor_poses(paper_world)[0, 0] == start.x
 
 
-def test_make_sensor_accepts_an_options_mapping() -> None:
+def test_sensor_kit_builds_with_an_options_mapping() -> None:
     (impl,) = list(registered_implementations(correct)["sensor"])
-    sensor = make_sensor(impl, {"beams": 12}, compass=False)
+    sensor = SensorKit(options={"beams": 12}, compass=False).build(impl)
     assert sensor.info.beams == 12 and sensor.info.compass is False
     with pytest.raises(ConformanceError, match="unknown option 'beems'"):
-        make_sensor(impl, {"beems": 12})
+        SensorKit(options={"beems": 12}).build(impl)
+
+
+def test_sensor_kit_gives_fresh_poses_and_the_context_of_a_run(paper_world: World) -> None:
+    sensor_kit = SensorKit(world=paper_world)
+    poses = sensor_kit.poses
+    poses[0, 0] = -1.0
+    assert sensor_kit.poses[0, 0] == paper_world.robot.start.x
+    context = sensor_kit.context(3)
+    assert context.world is paper_world and context.seed == 3
+    assert context.scene is world_scene(paper_world) and context.compass is not None
+    assert SensorKit(world=paper_world, compass=False).context(3).compass is None
 
 
 # -- names, the host, the CLI ------------------------------------------------------------------

@@ -15,8 +15,13 @@ from viewatlas.core.contracts import Command
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
 from viewatlas.runs.session import Session
-from viewatlas.testing import check_plugin
-from viewatlas.testing.observer_checks import DRIVE_STEPS, kit_drive, kit_session
+from viewatlas.testing import ConformanceError, check_plugin
+from viewatlas.testing.observer_checks import (
+    ObserverKit,
+    check_observer_closes_before_any_step,
+    check_observer_follows_a_run,
+    check_observer_only_observes,
+)
 from viewatlas.world.events import ViewSensed
 
 
@@ -27,6 +32,8 @@ class CounterOptions:
 
 class Counter:
     """A correct observer: counts the views sensed and writes the count when closed."""
+
+    Options = CounterOptions  # what the kit builds a bare factory with
 
     def __init__(self, options: CounterOptions, session: Session) -> None:
         self.options = options
@@ -152,10 +159,39 @@ def test_each_broken_observer_fails_exactly_its_check(factory: type) -> None:
 
 
 def test_the_kit_drive_is_repeatable_and_noisy() -> None:
-    first, second = kit_drive(kit_session()), kit_drive(kit_session())
-    assert first == second
-    assert len(first) == DRIVE_STEPS + 1
-    assert len({pose for pose, _ in first}) == DRIVE_STEPS + 1  # the robot really moves
+    kit = ObserverKit()
+    first, second = kit.drive(kit.session()), kit.drive(kit.session())
+    assert first == second == kit.plain_flow
+    assert len(first) == kit.steps + 1 == 25
+    assert len({pose for pose, _ in first}) == kit.steps + 1  # the robot really moves
+    assert first != kit.drive(ObserverKit(seed=1).session())  # the seed drives the noise
+
+
+def test_the_kit_builds_on_a_fresh_session_and_connects() -> None:
+    kit = ObserverKit(steps=3)
+    session = kit.session()
+    observer = kit.build(Counter, session=session)
+    assert session.observers == [observer] and observer.session is session  # type: ignore[attr-defined]
+    assert len(kit.drive(session)) == 4 and observer.views == 4  # type: ignore[attr-defined]
+    assert kit.build(Counter).session is not session  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    ("check", "factory", "message"),
+    [
+        (check_observer_follows_a_run, LeavesATemporaryFile, r"after 5 commands left files"),
+        (check_observer_closes_before_any_step, NeedsAView, r"before any step raised Assertion"),
+        (check_observer_only_observes, DrawsFromTheSensor, r"view after 3 commands differs"),
+    ],
+    ids=lambda v: getattr(v, "__name__", ""),
+)
+def test_a_check_called_on_a_bare_factory_raises_with_the_message(
+    check: Any, factory: type, message: str
+) -> None:
+    kit = ObserverKit(steps=5)
+    check(Counter, kit)
+    with pytest.raises(ConformanceError, match=message):
+        check(factory, kit)
 
 
 def test_an_observer_claiming_images_must_write_images() -> None:

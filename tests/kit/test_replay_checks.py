@@ -18,16 +18,8 @@ import pytest
 from viewatlas.core.contracts import View
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
-from viewatlas.testing import ConformanceError, check_plugin, run_cli, slot_checks
-from viewatlas.testing.replay_checks import (
-    check_replay_contract,
-    check_replay_malformed,
-    check_replay_missing_file,
-    check_replay_repeatable,
-    check_replay_scans,
-    make_replay,
-    write_sample,
-)
+from viewatlas.testing import ConformanceError, check_plugin, replay_checks, run_cli, slot_checks
+from viewatlas.testing.replay_checks import ReplayKit, check_replay_repeatable, check_replay_scans
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import CarmenLog, CarmenOptions
 from viewatlas_plugins.rosbag import RosBag
@@ -160,22 +152,26 @@ def test_the_catalogue_holds_the_replay_checks_in_order() -> None:
 
 @pytest.mark.parametrize("factory", [CarmenLog, RosBag], ids=["carmen", "rosbag"])
 def test_the_samples_hold_what_the_kit_relies_on(factory: Any, tmp_path: Path) -> None:
-    valid = read_all(factory, write_sample(factory, tmp_path))
+    kit = ReplayKit()
+    valid = list(kit.on(kit.sample(factory, tmp_path)).build(factory).scans())
     assert 15 <= len(valid) <= 30
     assert sum(int(np.isinf(s.view.ranges).sum()) for s in valid) >= 3  # a few no returns
     if factory is CarmenLog:
         assert all(s.reference is not None for s in valid)
     else:  # the reference topic is an option: the sample has one on /ground_truth
-        bag = make_replay(factory, tmp_path / "sample-bag", {"reference_topic": "/ground_truth"})
-        assert all(s.reference is not None for s in bag.scans())
-    malformed = write_sample(factory, tmp_path, malformed=True)
-    assert malformed != write_sample(factory, tmp_path)
-    lenient = make_replay(factory, malformed, skip_bad=True)
+        truth = ReplayKit(log=tmp_path / "sample-bag", options={"reference_topic": "/ground_truth"})
+        assert all(s.reference is not None for s in truth.build(factory).scans())
+    malformed = kit.sample(factory, tmp_path, malformed=True)
+    assert malformed != kit.sample(factory, tmp_path)
+    lenient = kit.on(malformed, skip_bad=True).build(factory)
     assert len(list(lenient.scans())) == len(valid) - 1 and lenient.skipped == 1
 
 
-def read_all(factory: Any, path: Path) -> list[Scan]:
-    return list(make_replay(factory, path).scans())
+def test_the_kit_builds_on_its_log_only() -> None:
+    with pytest.raises(ValueError, match=r"a replay kit builds on a log"):
+        ReplayKit().build(CarmenLog)
+    with pytest.raises(ConformanceError, match=r"does not build on .*no-log: factory\(options, "):
+        ReplayKit(log=Path("no-log")).build(MissingFileNotFound)
 
 
 # -- broken sources are rejected ------------------------------------------------------------------
@@ -190,26 +186,16 @@ def test_check_plugin_fails_exactly_the_check_the_defect_breaks(factory: type[Ca
         assert re.search(pattern, failed[check]), failed[check]
 
 
-_PLAIN: dict[str, Callable[[Any], None]] = {
-    "check_replay_contract": check_replay_contract,
-    "check_replay_missing_file": check_replay_missing_file,
-    "check_replay_malformed": check_replay_malformed,
-}
-
-
 @pytest.mark.parametrize(
     ("factory", "check"),
     [(f, c) for f, checks in BROKEN.items() for c in checks],
     ids=lambda v: getattr(v, "__name__", str(v)),
 )
 def test_plain_check_on_a_bare_factory_raises_with_the_message(
-    factory: type[CarmenLog], check: str, tmp_path: Path
+    factory: type[CarmenLog], check: str
 ) -> None:
     with pytest.raises(ConformanceError, match=BROKEN[factory][check]):
-        if check == "check_replay_scans":  # a check of a built source
-            check_replay_scans(make_replay(factory, CarmenLog.write_sample(tmp_path)))
-        else:
-            _PLAIN[check](factory)
+        getattr(replay_checks, check)(factory, ReplayKit())
 
 
 def test_a_failed_contract_skips_the_later_checks_and_says_why() -> None:
@@ -244,20 +230,26 @@ def test_a_misspelt_sample_capability_is_rejected() -> None:
 # -- the checks of one built source, on hand-made scans --------------------------------------------
 
 
-class Listed:
-    """A replay source giving fixed scans, for checking what check_replay_scans rejects."""
+def listed(scans: list[Scan]) -> Callable[..., Any]:
+    """A bare factory of a replay source giving fixed ``scans`` whatever its log, for checking
+    what check_replay_scans rejects."""
 
-    def __init__(self, scans: list[Scan]) -> None:
-        self._scans = scans
+    class Listed:
+        def __init__(self, options: object, context: ReplayContext) -> None:
+            pass
 
-    @property
-    def skipped(self) -> int:
-        """Nothing is ever skipped."""
-        return 0
+        @staticmethod
+        def write_sample(directory: Path, *, malformed: bool = False) -> Path:
+            return directory  # a log it never reads
 
-    def scans(self) -> Iterator[Scan]:
-        """The fixed scans."""
-        return iter(self._scans)
+        @property
+        def skipped(self) -> int:
+            return 0
+
+        def scans(self) -> Iterator[Scan]:
+            return iter(scans)
+
+    return Listed
 
 
 def scan(
@@ -295,10 +287,10 @@ def scan(
 )
 def test_check_replay_scans_rejects_each_fault(scans: list[Scan], message: str) -> None:
     with pytest.raises(ConformanceError, match=message):
-        check_replay_scans(Listed(scans))
+        check_replay_scans(listed(scans), ReplayKit())
 
 
-def test_check_replay_repeatable_rejects_a_source_that_reads_only_once(tmp_path: Path) -> None:
+def test_check_replay_repeatable_rejects_a_source_that_reads_only_once() -> None:
     class Once(CarmenLog):
         def scans(self) -> Iterator[Scan]:
             if getattr(self, "_done", False):
@@ -306,6 +298,22 @@ def test_check_replay_repeatable_rejects_a_source_that_reads_only_once(tmp_path:
             self._done = True
             yield from super().scans()
 
-    built = make_replay(Once, CarmenLog.write_sample(tmp_path))
     with pytest.raises(ConformanceError, match=r"a first read gave 20 scans and a second 0"):
-        check_replay_repeatable(built)
+        check_replay_repeatable(Once, ReplayKit())
+
+
+def test_the_checks_write_their_samples_in_a_directory_they_remove(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    dirs: list[Path] = []
+    writer = CarmenLog.write_sample
+
+    def recording(directory: Path, *, malformed: bool = False) -> Path:
+        dirs.append(directory)
+        return writer(directory, malformed=malformed)
+
+    monkeypatch.setattr(CarmenLog, "write_sample", staticmethod(recording))
+    for check in REPLAY_CHECKS:
+        getattr(replay_checks, check)(CarmenLog, ReplayKit())
+    assert len(set(dirs)) == 4 and not any(d.exists() for d in dirs)
+    assert all(d.name.startswith("viewatlas-replay-kit-") for d in dirs)

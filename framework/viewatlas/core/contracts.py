@@ -118,14 +118,15 @@ class View:
         """A mask of the beams that hit something within range."""
         return np.isfinite(self.ranges) & (self.ranges < self.max_range)
 
-    def equals(self, other: View) -> bool:
-        """Exact equality of two views (ranges, bearings, max range, compass)."""
+    def equals(self, other: View, *, nan_equal: bool = False) -> bool:
+        """Exact equality of two views (ranges, bearings, max range, compass); with
+        ``nan_equal``, a NaN equals a NaN (to compare views that may hold them)."""
         return (
             self.max_range == other.max_range
             and self.no_return == other.no_return
             and self.compass == other.compass
-            and np.array_equal(self.bearings, other.bearings)
-            and np.array_equal(self.ranges, other.ranges)
+            and np.array_equal(self.bearings, other.bearings, equal_nan=nan_equal)
+            and np.array_equal(self.ranges, other.ranges, equal_nan=nan_equal)
         )
 
 

@@ -22,7 +22,7 @@ import inspect
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 import pluggy
 from rapidfuzz import process
@@ -31,9 +31,6 @@ from viewatlas.core import hookspecs
 from viewatlas.core.errors import PluginError, ViewatlasError
 from viewatlas.core.registry import Implementation, Provenance, Registry
 from viewatlas.core.slots import SLOT_SPECS, SLOTS
-
-if TYPE_CHECKING:
-    from viewatlas.world.world import World
 
 
 class ConformanceError(ViewatlasError, AssertionError):
@@ -311,8 +308,9 @@ PLUGIN_CHECKS: tuple[Callable[[object], None], ...] = (check_hookimpls, check_re
 CheckKind = Literal["contract", "quality"]
 """A contract check (a run needs it to hold) or a quality check (how well a plugin works)."""
 
-SlotRunner = Callable[[Implementation, "World | None"], None]
-"""How the kit runs a slot check: on an implementation, in a world (``None``: the default)."""
+SlotRunner = Callable[[Any, Any], None]
+"""A slot check: ``check(impl, kit)``, with ``impl`` a registered implementation or a bare
+factory and ``kit`` the slot's :class:`~viewatlas.testing.kit.Kit`."""
 
 
 @dataclass(frozen=True)
@@ -322,7 +320,7 @@ class SlotCheck:
     Attributes:
         slot: the slot whose implementations it checks.
         name: the name of the public ``check_*`` function it runs (the test id).
-        run: runs it as ``run(implementation, world)``; raises :class:`ConformanceError`.
+        run: the check, ``run(impl, kit)``; raises :class:`ConformanceError`.
         requires: capabilities the implementation must declare for the check to apply.
         gate: when it fails, the later checks of the implementation are skipped.
         kind: ``"contract"``: what every implementation must do for a run to work (types,
@@ -337,6 +335,19 @@ class SlotCheck:
     requires: frozenset[str] = frozenset()
     gate: bool = False
     kind: CheckKind = "contract"
+
+    @classmethod
+    def of(
+        cls,
+        slot: str,
+        run: SlotRunner,
+        *,
+        requires: Iterable[str] = (),
+        gate: bool = False,
+        kind: CheckKind = "contract",
+    ) -> SlotCheck:
+        """The check ``run`` of ``slot``, named after the function."""
+        return cls(slot, run.__name__, run, frozenset(requires), gate, kind)
 
     def skip_reason(self, impl: Implementation) -> str | None:
         """Why the check does not apply to ``impl``, or ``None`` when it does."""
@@ -365,18 +376,19 @@ _R = TypeVar("_R", bound=SlotRunner)
 
 def slot_check(
     slot: str,
-    name: str,
+    name: str | None = None,
     *,
     requires: Iterable[str] = (),
     gate: bool = False,
     kind: CheckKind = "contract",
 ) -> Callable[[_R], _R]:
-    """Add the decorated ``run(implementation, world)`` as the check ``name`` of ``slot``
-    (for checks of your own; the kit's are declared in each module's ``CHECKS``).
+    """Add the decorated check ``check(impl, kit)`` to ``slot`` (for checks of your own; the
+    kit's are declared in each module's ``CHECKS``).
 
     Args:
         slot: the slot.
-        name: the check's name, that of the public ``check_*`` function the runner calls.
+        name: the check's name (the test id); the function's name when ``None``. A check
+            added under the name of a declared one replaces it.
         requires: capabilities the implementation must declare for it to apply.
         gate: skip the implementation's later checks when this one fails.
         kind: ``"contract"`` or ``"quality"`` (:class:`SlotCheck`).
@@ -385,9 +397,12 @@ def slot_check(
         raise ValueError(f"no slot named {slot!r}")
 
     def register(run: _R) -> _R:
+        check = SlotCheck.of(slot, run, requires=requires, gate=gate, kind=kind)
+        if name is not None:
+            check = dataclasses.replace(check, name=name)
         checks = SLOT_CHECKS[slot]
-        checks[:] = [c for c in checks if c.name != name]
-        checks.append(SlotCheck(slot, name, run, frozenset(requires), gate, kind))
+        checks[:] = [c for c in checks if c.name != check.name]
+        checks.append(check)
         return run
 
     return register

@@ -7,130 +7,88 @@ with one float32 descriptor row each (bearing in column
 symbols under tiny noise, handle no-return beams and the field-of-view edges, and leave the view
 as it was.
 
-Checks of one built encoder take ``(encoder, views=None)``; checks that build encoders
-themselves take ``(impl_or_factory, options=None, *, world=None)``. The views default to
-:func:`encoder_views`: range images cast in the paper world from the kit's fixed poses, and
-synthetic views with no-return beams. Build an encoder for your own checks with
-:func:`make_encoder`.
+Every check is ``check_encoder_*(impl, kit)`` with an :class:`EncoderKit`: it builds the
+encoder, and gives the views it is checked on (:attr:`EncoderKit.views`): range images cast in
+the world from the kit's fixed poses, and synthetic views with no-return beams. A check raises
+:class:`~viewatlas.testing.checks.ConformanceError` with what to fix.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
 
-from viewatlas.core.contracts import BEARING, RANGE, Code, ComponentContext, View
-from viewatlas.core.registry import Implementation
-from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
-from viewatlas.testing.sensor_checks import paper_world, sensor_poses, world_scene
-from viewatlas.world.world import World
+from viewatlas.core.contracts import BEARING, RANGE, Code, View
+from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.samples import bearings_of, range_views, sensor_poses
 
-EncoderSource = Implementation | Callable[..., Any]
-"""A registered encoder implementation, or a bare factory ``factory(options, context)``."""
-
-BEAMS = 181
-"""The beams of the kit's views, over :data:`FOV_DEG` degrees."""
-FOV_DEG = 180.0
-"""The field of view of the kit's views (degrees)."""
 TINY_NOISE = 1e-6
 """The relative range noise an encoder's symbols must not notice."""
 TINY_TOLERANCE = 1e-3
 """How far (relative, and radians for bearings) descriptors may move under :data:`TINY_NOISE`."""
 
 
-# -- views -----------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class EncoderKit(Kit):
+    """Builds view encoders, and the views they are checked on."""
+
+    slot: ClassVar[str] = "view_encoder"
+    needs: ClassVar[str] = "A view encoder needs encode(view)."
+
+    @property
+    def views(self) -> list[View]:
+        """The kit's views: what an encoder must handle; fresh copies at each call, so that an
+        encoder that changes a view cannot change what the next check is given.
+
+        The first ones are noise-free range images
+        (:func:`~viewatlas.testing.samples.range_views`) cast in the world from
+        :func:`~viewatlas.testing.samples.sensor_poses`, with a compass reading. Then: a view
+        whose max range is so short that half its beams are no-returns (``inf``), the same with
+        no-returns reported as ``max_range``, a view with ``inf`` beams at both FOV edges, one
+        where every beam is a no-return, a view of three beams, and a full-circle view.
+        """
+        return [_copy(view) for view in self._views]
+
+    @functools.cached_property
+    def _views(self) -> tuple[View, ...]:
+        views = range_views(self.scene_world, sensor_poses(self.scene_world))
+        first, bearings, max_range = views[0].ranges, views[0].bearings, views[0].max_range
+        short = float(np.median(first[np.isfinite(first)]))
+        edges = first.copy()
+        edges[:4] = edges[-4:] = np.inf
+        full = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+        full.flags.writeable = False
+        ring = 5.0 / np.maximum(np.abs(np.cos(full)), np.abs(np.sin(full)))  # a square room
+        return (
+            *views,
+            View(np.where(first < short, first, np.inf), bearings, short),
+            View(np.minimum(first, short), bearings, short, "max_range"),
+            View(edges, bearings, max_range),
+            View(np.full(bearings.size, np.inf), bearings, max_range),
+            View(np.array([3.0, 7.0, 3.5]), bearings_of(3, 60.0), 10.0),
+            View(ring, full, 20.0),
+        )
 
 
-def _bearings(beams: int = BEAMS, fov_deg: float = FOV_DEG) -> NDArray[np.float64]:
-    half = 0.5 * math.radians(fov_deg)
-    bearings = np.linspace(-half, half, beams)
-    bearings.flags.writeable = False
-    return bearings
-
-
-def encoder_views(world: World | None = None) -> list[View]:
-    """The kit's views: what an encoder must handle.
-
-    The first ones are noise-free range images of :data:`BEAMS` beams over :data:`FOV_DEG`
-    degrees cast in ``world`` (the paper world when ``None``) from
-    :func:`~viewatlas.testing.sensor_poses`, with a compass reading. Then: a view whose max
-    range is so short that half its beams are no-returns (``inf``), the same with no-returns
-    reported as ``max_range``, a view with ``inf`` beams at both FOV edges, one where every
-    beam is a no-return, a view of three beams, and a full-circle view.
-    """
-    world = paper_world() if world is None else world
-    poses = sensor_poses(world)
-    bearings = _bearings()
-    angles = poses[:, 2:3] + bearings[None, :]
-    directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1).reshape(-1, 2)
-    origins = np.repeat(poses[:, :2], bearings.size, axis=0)
-    true = world_scene(world).cast(origins, directions).reshape(angles.shape)
-    max_range = float(world.size * math.sqrt(2.0))
-    views = []
-    for i, row in enumerate(true):
-        ranges = np.where(row < max_range, row, np.inf)
-        views.append(View(ranges, bearings, max_range, "inf", compass=0.1 * i))
-    first = true[0]
-    short = float(np.median(first[np.isfinite(first)]))
-    views.append(View(np.where(first < short, first, np.inf), bearings, short))
-    views.append(View(np.minimum(first, short), bearings, short, "max_range"))
-    edges = np.where(first < max_range, first, np.inf)
-    edges[:4] = np.inf
-    edges[-4:] = np.inf
-    views.append(View(edges, bearings, max_range))
-    views.append(View(np.full(bearings.size, np.inf), bearings, max_range))
-    views.append(View(np.array([3.0, 7.0, 3.5]), _bearings(3, 60.0), 10.0))
-    full = np.linspace(-math.pi, math.pi, 360, endpoint=False)
-    full.flags.writeable = False
-    ring = 5.0 / np.maximum(np.abs(np.cos(full)), np.abs(np.sin(full)))  # a square room
-    views.append(View(ring, full, 20.0))
-    return views
-
-
-def _views(views: Sequence[View] | None) -> list[View]:
-    return encoder_views() if views is None else list(views)
+def _copy(view: View) -> View:
+    """An equal view with arrays of its own."""
+    return View(
+        np.array(view.ranges, copy=True),
+        np.array(view.bearings, copy=True),
+        view.max_range,
+        view.no_return,
+        view.compass,
+    )
 
 
 def _describe(view: View, index: int) -> str:
     returns = int(np.count_nonzero(np.isfinite(view.ranges) & (view.ranges < view.max_range)))
     return f"view {index} ({view.beams} beams, {returns} returns, no_return {view.no_return!r})"
-
-
-# -- building encoders -----------------------------------------------------------------------
-
-
-def make_context(*, seed: int = 0) -> ComponentContext:
-    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
-    return component_context("view_encoder", seed=seed)
-
-
-def make_encoder(impl_or_factory: EncoderSource, options: object = None, *, seed: int = 0) -> Any:
-    """Build an encoder the way a run would, for checking it.
-
-    Args:
-        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
-            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives the
-            default options).
-        options: an options instance, a mapping of option values (checked like a config
-            table), or ``None`` for the defaults.
-        seed: the seed of the encoder's generator.
-
-    Raises:
-        ConformanceError: the factory raised, or built something without ``encode``.
-    """
-    built = build(
-        impl_or_factory,
-        "view_encoder",
-        make_context(seed=seed),
-        options,
-        needs="A view encoder needs encode(view).",
-    )
-    return built
 
 
 def _encode(encoder: Any, view: View, index: int) -> Code:
@@ -147,17 +105,6 @@ def _encode(encoder: Any, view: View, index: int) -> Code:
             f"encode() returned a {type(code).__name__}; return a viewatlas.core.contracts.Code."
         )
     return code
-
-
-def _copy(view: View) -> View:
-    """A private copy of ``view``, so a mutating encoder cannot spoil the kit's views."""
-    return View(
-        np.array(view.ranges, copy=True),
-        np.array(view.bearings, copy=True),
-        view.max_range,
-        view.no_return,
-        view.compass,
-    )
 
 
 def _first_difference(a: Code, b: Code) -> str:
@@ -177,23 +124,27 @@ def _first_difference(a: Code, b: Code) -> str:
     )
 
 
-# -- checks of one built encoder ---------------------------------------------------------------
+# -- the checks ------------------------------------------------------------------------------
 
 
-def check_encoder_code_shape_and_dtype(encoder: Any, views: Sequence[View] | None = None) -> None:
+def check_encoder_builds(impl: Checked, kit: EncoderKit) -> None:
+    """Check that the encoder builds from the kit's options, into something with ``encode``,
+    and encodes a view."""
+    _encode(kit.build(impl), kit.views[0], 0)
+
+
+def check_encoder_code_shape_and_dtype(impl: Checked, kit: EncoderKit) -> None:
     """Check the code's form: one float32 descriptor row of at least 2 columns per symbol.
 
     ``symbols`` must be a ``str``; ``descriptors`` a read-only float32 ndarray of shape
     ``(len(symbols), k)`` with ``k >= 2`` and the same ``k`` for every code, all finite; the
     code's ``max_range`` and ``compass`` those of the view, its ``fov`` the span of the view's
     bearings (within 1e-6 rad) or, for a full circle, 2 pi.
-
-    Raises:
-        ConformanceError: the code has the wrong types, shape, dtype or values.
     """
+    encoder = kit.build(impl)
     columns: int | None = None
-    for i, view in enumerate(_views(views)):
-        code = _encode(encoder, _copy(view), i)
+    for i, view in enumerate(kit.views):
+        code = _encode(encoder, view, i)
         at = f"the code of {_describe(view, i)}"
         if not isinstance(code.symbols, str):
             raise ConformanceError(
@@ -247,19 +198,16 @@ def check_encoder_code_shape_and_dtype(encoder: Any, views: Sequence[View] | Non
             )
 
 
-def check_encoder_scan_order(encoder: Any, views: Sequence[View] | None = None) -> None:
+def check_encoder_scan_order(impl: Checked, kit: EncoderKit) -> None:
     """Check that symbols come in scan order, inside the field of view, at positive ranges.
 
     Bearings (column :data:`~viewatlas.core.contracts.BEARING`) must not decrease along the code and
     must lie within the view's first and last bearing (float32 rounding allowed); ranges
     (column :data:`~viewatlas.core.contracts.RANGE`) must be positive and at most the max range.
-
-    Raises:
-        ConformanceError: a symbol is out of order, outside the field of view, or at a range
-            that is not positive.
     """
-    for i, view in enumerate(_views(views)):
-        code = _encode(encoder, _copy(view), i)
+    encoder = kit.build(impl)
+    for i, view in enumerate(kit.views):
+        code = _encode(encoder, view, i)
         d = np.asarray(code.descriptors)
         if d.ndim != 2 or d.shape[1] < 2 or d.shape[0] == 0:
             continue
@@ -291,16 +239,12 @@ def check_encoder_scan_order(encoder: Any, views: Sequence[View] | None = None) 
             )
 
 
-def check_encoder_repeatable(encoder: Any, views: Sequence[View] | None = None) -> None:
-    """Check that encoding the same view twice gives equal codes (:meth:`Code.equals`).
-
-    Each view is encoded, then all views again, then the first again: an encoder keeping
-    state between views (a cache that goes stale) fails.
-
-    Raises:
-        ConformanceError: a second encoding differs from the first.
-    """
-    views = _views(views)
+def check_encoder_repeatable(impl: Checked, kit: EncoderKit) -> None:
+    """Check that encoding the same view twice gives equal codes (:meth:`Code.equals`): each
+    view is encoded, then all views again, then the first again, so that an encoder keeping
+    state between views (a cache that goes stale) fails."""
+    encoder = kit.build(impl)
+    views = kit.views
     first = [_encode(encoder, _copy(v), i) for i, v in enumerate(views)]
     again = [_encode(encoder, _copy(v), i) for i, v in enumerate(views)]
     again[0] = _encode(encoder, _copy(views[0]), 0)
@@ -313,20 +257,16 @@ def check_encoder_repeatable(encoder: Any, views: Sequence[View] | None = None) 
             )
 
 
-def check_encoder_stable_under_tiny_noise(
-    encoder: Any, views: Sequence[View] | None = None
-) -> None:
+def check_encoder_stable_under_tiny_noise(impl: Checked, kit: EncoderKit) -> None:
     """Check that relative range noise of :data:`TINY_NOISE` changes no symbol.
 
     The returned beams of each view are multiplied by ``1 + 1e-6 * N(0, 1)`` (a fixed seed);
     the symbols must be the same and the descriptors move by at most :data:`TINY_TOLERANCE`
     (relative; radians for bearings).
-
-    Raises:
-        ConformanceError: a symbol appears, vanishes or changes, or a descriptor jumps.
     """
+    encoder = kit.build(impl)
     rng = np.random.default_rng(12345)
-    for i, view in enumerate(_views(views)):
+    for i, view in enumerate(kit.views):
         ranges = np.array(view.ranges, copy=True)
         hit = np.isfinite(ranges) & (ranges < view.max_range)
         ranges[hit] *= 1.0 + TINY_NOISE * rng.standard_normal(int(hit.sum()))
@@ -358,7 +298,7 @@ def check_encoder_stable_under_tiny_noise(
             )
 
 
-def check_encoder_handles_no_returns(encoder: Any, views: Sequence[View] | None = None) -> None:
+def check_encoder_handles_no_returns(impl: Checked, kit: EncoderKit) -> None:
     """Check no-return beams: a view where nothing returns, and no-returns at the FOV edges.
 
     A view where every beam is a no-return (``inf``, or ``max_range`` with
@@ -366,13 +306,9 @@ def check_encoder_handles_no_returns(encoder: Any, views: Sequence[View] | None 
     array of shape ``(0, k)``. A view whose edge beams are ``inf`` encodes, and a view that
     reports no-returns as ``max_range`` gives the same symbols as the same view reporting them
     as ``inf``.
-
-    Raises:
-        ConformanceError: the encoder raises, or finds singular points where nothing returns,
-            or treats the two no-return conventions differently.
     """
-    views = _views(views)
-    base = views[0]
+    encoder = kit.build(impl)
+    base = kit.views[0]
     bearings = base.bearings
     empty_inf = View(np.full(bearings.size, np.inf), bearings, base.max_range)
     empty_max = View(np.full(bearings.size, base.max_range), bearings, base.max_range, "max_range")
@@ -386,10 +322,8 @@ def check_encoder_handles_no_returns(encoder: Any, views: Sequence[View] | None 
             )
     ranges = np.array(base.ranges, copy=True)
     cut = float(np.median(ranges[np.isfinite(ranges)]))
-    as_inf = View(np.where(ranges < cut, ranges, np.inf), bearings, cut)
-    as_max = View(np.minimum(ranges, cut), bearings, cut, "max_range")
-    a = _encode(encoder, as_inf, 0)
-    b = _encode(encoder, as_max, 0)
+    a = _encode(encoder, View(np.where(ranges < cut, ranges, np.inf), bearings, cut), 0)
+    b = _encode(encoder, View(np.minimum(ranges, cut), bearings, cut, "max_range"), 0)
     if a.symbols != b.symbols:
         raise ConformanceError(
             f"the same view encodes as {a.symbols!r} with no-returns as inf and as "
@@ -397,141 +331,101 @@ def check_encoder_handles_no_returns(encoder: Any, views: Sequence[View] | None 
             f"as a no-return (View.returns), whatever View.no_return says."
         )
     edges = np.array(base.ranges, copy=True)
-    edges[:3] = np.inf
-    edges[-3:] = np.inf
+    edges[:3] = edges[-3:] = np.inf
     _encode(encoder, View(edges, bearings, base.max_range), 0)
 
 
-def check_encoder_does_not_mutate_view(encoder: Any, views: Sequence[View] | None = None) -> None:
-    """Check that encoding leaves the view's ranges, bearings and flags as they were.
-
-    Raises:
-        ConformanceError: a view's arrays changed, or were made writeable.
-    """
-    encoded = []
-    for i, view in enumerate(_views(views)):
-        mine = _copy(view)
-        ranges = np.array(mine.ranges, copy=True)
-        bearings = np.array(mine.bearings, copy=True)
-        _encode(encoder, mine, i)
-        encoded.append(mine)
+def check_encoder_does_not_mutate_view(impl: Checked, kit: EncoderKit) -> None:
+    """Check that encoding leaves the view's ranges, bearings and read-only flags as they
+    were."""
+    encoder = kit.build(impl)
+    views = kit.views
+    for i, view in enumerate(views):
+        ranges = np.array(view.ranges, copy=True)
+        bearings = np.array(view.bearings, copy=True)
+        _encode(encoder, view, i)
         if not (
-            np.array_equal(mine.ranges, ranges, equal_nan=True)
-            and np.array_equal(mine.bearings, bearings)
+            np.array_equal(view.ranges, ranges, equal_nan=True)
+            and np.array_equal(view.bearings, bearings)
         ):
             raise ConformanceError(
                 f"encode() changed the ranges or bearings of {_describe(view, i)}; a view is "
                 f"shared by the learner and the observers, work on a copy."
             )
-    for i, mine in enumerate(encoded):
-        if mine.ranges.flags.writeable or mine.bearings.flags.writeable:
+    for i, view in enumerate(views):
+        if view.ranges.flags.writeable or view.bearings.flags.writeable:
             raise ConformanceError(
-                f"encode() made the arrays of {_describe(mine, i)} writeable; leave views "
+                f"encode() made the arrays of {_describe(view, i)} writeable; leave views "
                 f"read-only."
             )
 
 
-# -- checks that build encoders --------------------------------------------------------------
-
-
-def check_encoder_builds(
-    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that the encoder builds from its default options and encodes a view.
-
-    Raises:
-        ConformanceError: the factory raised, or built something without ``encode``.
-    """
-    encoder = make_encoder(impl_or_factory, options)
-    _encode(encoder, encoder_views(world)[0], 0)
-
-
-def check_encoder_deterministic(
-    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that two encoders built with the same seed give equal codes for every view.
-
-    Raises:
-        ConformanceError: a code differs; the encoder draws random numbers from somewhere
-            other than ``context.rng``.
-    """
-    views = encoder_views(world)
-    a = make_encoder(impl_or_factory, options, seed=7)
-    b = make_encoder(impl_or_factory, options, seed=7)
-    for i, view in enumerate(views):
+def _same_codes(impl: Checked, kit: EncoderKit, seeds: tuple[int, int], advice: str) -> None:
+    """Check that encoders built with ``seeds`` give equal codes for every view."""
+    a, b = (kit.build(impl, seed=seed) for seed in seeds)
+    for i, view in enumerate(kit.views):
         ca = _encode(a, _copy(view), i)
         cb = _encode(b, _copy(view), i)
         if not ca.equals(cb):
             raise ConformanceError(
-                f"two encoders built with the same seed give different codes for "
-                f"{_describe(view, i)} ({_first_difference(ca, cb)}); draw every random number "
-                f"from context.rng (never random.random or an unseeded np.random.default_rng())."
+                advice.format(view=_describe(view, i), diff=_first_difference(ca, cb))
             )
 
 
-def check_encoder_seed_independent(
-    impl_or_factory: EncoderSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that an encoder declaring ``"deterministic"`` gives codes that ignore the seed.
+def check_encoder_deterministic(impl: Checked, kit: EncoderKit) -> None:
+    """Check that two encoders built with the same seed give equal codes for every view (an
+    encoder drawing random numbers from anywhere but ``context.rng`` fails)."""
+    _same_codes(
+        impl,
+        kit,
+        (7, 7),
+        "two encoders built with the same seed give different codes for {view} ({diff}); draw "
+        "every random number from context.rng (never random.random or an unseeded "
+        "np.random.default_rng()).",
+    )
 
-    Raises:
-        ConformanceError: encoders built with seeds 1 and 2 give different codes.
-    """
-    views = encoder_views(world)
-    a = make_encoder(impl_or_factory, options, seed=1)
-    b = make_encoder(impl_or_factory, options, seed=2)
-    for i, view in enumerate(views):
-        ca = _encode(a, _copy(view), i)
-        cb = _encode(b, _copy(view), i)
-        if not ca.equals(cb):
-            raise ConformanceError(
-                f"encoders built with seeds 1 and 2 give different codes for "
-                f"{_describe(view, i)} ({_first_difference(ca, cb)}) but the encoder declares "
-                f"'deterministic'; use no randomness, or do not declare 'deterministic'."
-            )
+
+def check_encoder_seed_independent(impl: Checked, kit: EncoderKit) -> None:
+    """Check that an encoder declaring ``"deterministic"`` gives codes that ignore the seed:
+    encoders built with seeds 1 and 2 give equal codes."""
+    _same_codes(
+        impl,
+        kit,
+        (1, 2),
+        "encoders built with seeds 1 and 2 give different codes for {view} ({diff}) but the "
+        "encoder declares 'deterministic'; use no randomness, or do not declare "
+        "'deterministic'.",
+    )
 
 
 # -- the catalogue ---------------------------------------------------------------------------
 
-_OneEncoderCheck = Callable[[Any, Sequence[View] | None], None]
+KIT = EncoderKit
+"""The kit the ``view_encoder`` checks take."""
 
-
-def _built(check: _OneEncoderCheck, *, kind: CheckKind = "contract") -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(make_encoder(impl), encoder_views(world))
-
-    return SlotCheck("view_encoder", check.__name__, run, kind=kind)
-
-
-def _building(
-    check: Callable[..., None], *, requires: tuple[str, ...] = (), gate: bool = False
-) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(impl, world=world)
-
-    return SlotCheck("view_encoder", check.__name__, run, requires=frozenset(requires), gate=gate)
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _building(check_encoder_builds, gate=True),
-    _built(check_encoder_code_shape_and_dtype),
-    _built(check_encoder_scan_order),
-    _built(check_encoder_repeatable),
-    _built(check_encoder_stable_under_tiny_noise, kind="quality"),
-    _built(check_encoder_handles_no_returns),
-    _built(check_encoder_does_not_mutate_view),
-    _building(check_encoder_deterministic),
-    _building(check_encoder_seed_independent, requires=("deterministic",)),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("view_encoder", check, **how)
+    for check, how in (
+        (check_encoder_builds, {"gate": True}),
+        (check_encoder_code_shape_and_dtype, {}),
+        (check_encoder_scan_order, {}),
+        (check_encoder_repeatable, {}),
+        (check_encoder_stable_under_tiny_noise, {"kind": "quality"}),
+        (check_encoder_handles_no_returns, {}),
+        (check_encoder_does_not_mutate_view, {}),
+        (check_encoder_deterministic, {}),
+        (check_encoder_seed_independent, {"requires": ("deterministic",)}),
+    )
 )
 """The checks of the ``view_encoder`` slot, in the order they run."""
 
 
 __all__ = [
-    "BEAMS",
     "CHECKS",
-    "FOV_DEG",
+    "KIT",
     "TINY_NOISE",
     "TINY_TOLERANCE",
+    "EncoderKit",
     "check_encoder_builds",
     "check_encoder_code_shape_and_dtype",
     "check_encoder_deterministic",
@@ -541,6 +435,4 @@ __all__ = [
     "check_encoder_scan_order",
     "check_encoder_seed_independent",
     "check_encoder_stable_under_tiny_noise",
-    "encoder_views",
-    "make_encoder",
 ]

@@ -16,52 +16,39 @@ current code unchanged, and handle an empty candidate set. Capabilities it decla
   attribute ``calls``; without an oracle its factory raises ``ConfigError``. It asks when
   several candidates remain, and keeps only candidates the oracle confirmed.
 
-Every check takes ``(impl_or_factory, options=None)``: a registered implementation or a bare
-factory ``factory(options, context)``. The kit builds filters with :func:`make_filter` in the
-context :func:`make_context` gives (with the kit's :class:`CountingOracle`), and runs them on
-the fixed synthetic candidates of :func:`filter_scenarios`.
+Every check is ``check_filter_*(impl, kit)`` with a :class:`FilterKit`: it builds the filter
+in a :class:`~viewatlas.core.contracts.LoopFilterContext` holding a fresh
+:class:`CountingOracle`, and gives the fixed synthetic searches it is run on
+(:attr:`FilterKit.scenarios`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from viewatlas.core.contracts import (
-    ALPHABET,
-    Candidates,
-    Code,
-    CommandLimits,
-    LoopFilter,
-    LoopFilterContext,
-)
-from viewatlas.core.errors import ConfigError, PluginError
-from viewatlas.core.registry import Implementation
+from viewatlas.core.contracts import ALPHABET, Candidates, Code, LoopFilterContext
+from viewatlas.core.errors import ConfigError
 from viewatlas.core.seeding import rng_for
-from viewatlas.host import check_contract
-from viewatlas.testing.building import kit_options, source
+from viewatlas.testing.building import KIT_LIMITS, build, kit_options, source
 from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.samples import copy_code
 
-FilterSource = Implementation | Callable[..., Any]
-"""A registered loop-filter implementation, or a bare factory ``factory(options, context)``."""
-
-KIT_LIMITS = CommandLimits.for_world(100.0, 4.0, 0.03)
-"""The command limits of the kit's context: the paper's, in a workspace of size 100."""
-
+CANDIDATES = 64
+"""How many candidates the kit's mixed candidate set holds."""
 CURRENT_STEP = 1000
 """The step of the current view in the kit's scenarios; candidates are older."""
-
 CURRENT_HEADING_DEG = 179.0
 """The compass reading of the kit's current view: near +-180, so that wrapping matters."""
-
-
-# -- the oracle, the context, building filters ------------------------------------------------
+_MIXED = f"the {CANDIDATES} mixed candidates"
 
 
 class CountingOracle:
@@ -87,126 +74,6 @@ class CountingOracle:
         return {step for cur, step, yes in self.asked if yes and cur == current_step}
 
 
-def make_context(
-    *, seed: int = 0, oracle: Callable[[int, int], bool] | None = None
-) -> LoopFilterContext:
-    """The :class:`LoopFilterContext` the kit builds filters with.
-
-    Args:
-        seed: the run's seed; the filter's generator is ``rng_for(seed, "loop_filters")``.
-        oracle: the supervisor's oracle; ``None`` for none (use :class:`CountingOracle` for
-            the kit's).
-    """
-    return LoopFilterContext(KIT_LIMITS, rng_for(seed, "loop_filters"), oracle)
-
-
-def make_filter(
-    impl_or_factory: FilterSource,
-    options: object = None,
-    *,
-    seed: int = 0,
-    oracle: Callable[[int, int], bool] | None = None,
-) -> LoopFilter:
-    """Build a loop filter the way a run would, for checking it.
-
-    Args:
-        impl_or_factory: a registered implementation, or a bare factory (its ``Options``
-            attribute, if any, gives the default options).
-        options: an options instance, a mapping of option values, or ``None`` for defaults.
-        seed: the seed of the filter's generator.
-        oracle: the oracle in the context; a fresh :class:`CountingOracle` when ``None``.
-
-    Raises:
-        ConformanceError: the factory raised, or built something that is not a loop filter.
-    """
-    src = source(impl_or_factory, "loop filter")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
-    context = make_context(seed=seed, oracle=CountingOracle() if oracle is None else oracle)
-    try:
-        component = factory(opts, context)
-    except Exception as exc:
-        raise ConformanceError(
-            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a LoopFilterContext."
-        ) from None
-    try:
-        check_contract("loop_filters", where, component)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} A loop filter needs select(current, current_step, candidates)."
-        ) from None
-    result: LoopFilter = component
-    return result
-
-
-# -- the kit's candidates ----------------------------------------------------------------------
-
-
-def kit_code(
-    symbols: str,
-    compass: float | None,
-    *,
-    span_deg: float = 120.0,
-    range_: float = 10.0,
-) -> Code:
-    """A code with ``symbols`` spread evenly over ``span_deg`` degrees of bearing (fov 180),
-    whose outline is its symbols' points in the robot frame (``x = r cos b, y = r sin b``)."""
-    n = len(symbols)
-    bearings = np.linspace(-0.5, 0.5, n) * math.radians(span_deg) if n > 1 else np.zeros(n)
-    ranges = range_ * (1.0 + 0.25 * np.sin(np.arange(n)))
-    descriptors = np.column_stack([bearings, ranges]).astype(np.float32).reshape(n, 2)
-    b, r = descriptors[:, 0].astype(np.float64), descriptors[:, 1].astype(np.float64)
-    outline = np.column_stack([r * np.cos(b), r * np.sin(b)]).astype(np.float32).reshape(n, 2)
-    return Code(symbols, descriptors, math.pi, 100.0, compass, outline)
-
-
-def kit_candidates(count: int = 64, seed: int = 0, *, compass: bool = True) -> Candidates:
-    """Fixed synthetic candidates: varied codes, headings all round the circle, some NaN.
-
-    Every fourth code is too uniform to be reliable (one or two singular points, one letter
-    or a narrow bearing span); one candidate in seven has no compass reading. Ids are
-    ``10 * position + 3``, steps increase and stay below :data:`CURRENT_STEP`. The arrays are
-    writeable, as a learner's may be.
-    """
-    rng = rng_for(seed, "kit", "loop_filters")
-    codes: list[Code] = []
-    headings = rng.uniform(-math.pi, math.pi, count)
-    headings[::7] = np.nan
-    if not compass:
-        headings[:] = np.nan
-    for i in range(count):
-        reading = None if math.isnan(headings[i]) else float(headings[i])
-        kind = i % 4
-        if kind == 3:
-            uniform = ("U", "TT", "UDTO")[(i // 4) % 3]
-            span = 5.0 if uniform == "UDTO" else 60.0
-            codes.append(kit_code(uniform, reading, span_deg=span))
-        else:
-            n = int(rng.integers(4, 13))
-            symbols = "".join(rng.choice(list(ALPHABET), n))
-            codes.append(kit_code(symbols, reading, span_deg=float(rng.uniform(40.0, 170.0))))
-    return Candidates(
-        ids=np.arange(count, dtype=np.int64) * 10 + 3,
-        codes=codes,
-        compass=headings.astype(np.float64),
-        steps=np.sort(rng.choice(CURRENT_STEP - 1, size=count, replace=False)).astype(np.int64),
-    )
-
-
-def empty_candidates() -> Candidates:
-    """A candidate set with no candidate."""
-    return Candidates(
-        np.empty(0, dtype=np.int64), [], np.empty(0, dtype=np.float64), np.empty(0, dtype=np.int64)
-    )
-
-
-def current_code(*, compass: bool = True, reliable: bool = True) -> Code:
-    """The kit's current view: varied (or too uniform), heading :data:`CURRENT_HEADING_DEG`."""
-    heading = math.radians(CURRENT_HEADING_DEG) if compass else None
-    return kit_code("UDTOUTDO" if reliable else "T", heading, span_deg=140.0)
-
-
 @dataclass(frozen=True)
 class Scenario:
     """One search the kit runs a filter on: ``what`` names it in messages."""
@@ -217,39 +84,126 @@ class Scenario:
     needs_compass: bool = False
 
 
-def filter_scenarios() -> list[Scenario]:
-    """The searches every filter is run on, in order.
+# -- the kit -----------------------------------------------------------------------------------
 
-    The mixed candidates with a current view that is varied, then too uniform; a single
-    candidate; the mixed candidates with the compass off (current reading ``None``, every
-    candidate NaN), which a filter declaring ``"needs-compass"`` is not run on.
+
+@dataclass(frozen=True, eq=False)
+class FilterKit(Kit):
+    """Builds loop filters, and the fixed synthetic searches they are run on.
+
+    The candidates' arrays are writeable, as a learner's may be; so every access gives fresh
+    copies (new arrays, a new list of new codes), and a filter that changes what it is given
+    cannot change what the next check is given.
     """
-    mixed = kit_candidates()
-    return [
-        Scenario("the 64 mixed candidates", current_code(), mixed, needs_compass=True),
-        Scenario(
-            "the 64 mixed candidates and a too uniform current view",
-            current_code(reliable=False),
-            mixed,
-            needs_compass=True,
-        ),
-        Scenario("a single candidate", current_code(), mixed.take([1]), needs_compass=True),
-        Scenario(
-            "the 64 mixed candidates with the compass off",
-            current_code(compass=False),
-            kit_candidates(compass=False),
-        ),
-    ]
+
+    slot: ClassVar[str] = "loop_filters"
+    needs: ClassVar[str] = "A loop filter needs select(current, current_step, candidates)."
+
+    def context(
+        self, seed: int, oracle: Callable[[int, int], bool] | None = None
+    ) -> LoopFilterContext:
+        """The context the kit builds filters with: the kit's command limits, the generator
+        ``rng_for(seed, "loop_filters")`` and ``oracle`` (a fresh :class:`CountingOracle`
+        when ``None``)."""
+        return LoopFilterContext(
+            KIT_LIMITS, rng_for(seed, self.slot), CountingOracle() if oracle is None else oracle
+        )
+
+    @property
+    def mixed(self) -> Candidates:
+        """:data:`CANDIDATES` fixed candidates: varied codes, headings all round the circle.
+
+        Every fourth code is too uniform to be reliable (one or two singular points, one letter
+        or a narrow bearing span); one candidate in seven has no compass reading (NaN). Ids are
+        ``10 * position + 3``, steps increase and stay below :data:`CURRENT_STEP`.
+        """
+        return _fresh(self._mixed, compass=True)
+
+    @property
+    def no_compass(self) -> Candidates:
+        """The :attr:`mixed` candidates with the compass off: no reading at all."""
+        return _fresh(self._mixed, compass=False)
+
+    @property
+    def empty(self) -> Candidates:
+        """A candidate set with no candidate."""
+        return Candidates(np.empty(0, np.int64), [], np.empty(0, np.float64), np.empty(0, np.int64))
+
+    def current(self, *, compass: bool = True, reliable: bool = True) -> Code:
+        """The current view: varied (or too uniform), heading :data:`CURRENT_HEADING_DEG`
+        (or no reading)."""
+        heading = math.radians(CURRENT_HEADING_DEG) if compass else None
+        return _code("UDTOUTDO" if reliable else "T", heading, span_deg=140.0)
+
+    @property
+    def scenarios(self) -> list[Scenario]:
+        """The searches every filter is run on, in order.
+
+        The mixed candidates with a current view that is varied, then too uniform; a single
+        candidate; the mixed candidates with the compass off (current reading ``None``, every
+        candidate NaN), which a filter declaring ``"needs-compass"`` is not run on.
+        """
+        return [
+            Scenario(_MIXED, self.current(), self.mixed, needs_compass=True),
+            Scenario(
+                f"{_MIXED} and a too uniform current view",
+                self.current(reliable=False),
+                self.mixed,
+                needs_compass=True,
+            ),
+            Scenario(
+                "a single candidate", self.current(), self.mixed.take([1]), needs_compass=True
+            ),
+            Scenario(
+                f"{_MIXED} with the compass off", self.current(compass=False), self.no_compass
+            ),
+        ]
+
+    @functools.cached_property
+    def _mixed(self) -> Candidates:
+        rng = rng_for(0, "kit", "loop_filters")
+        codes: list[Code] = []
+        headings = rng.uniform(-math.pi, math.pi, CANDIDATES)
+        headings[::7] = np.nan
+        for i in range(CANDIDATES):
+            reading = None if math.isnan(headings[i]) else float(headings[i])
+            if i % 4 == 3:
+                uniform = ("U", "TT", "UDTO")[(i // 4) % 3]
+                codes.append(_code(uniform, reading, span_deg=5.0 if uniform == "UDTO" else 60.0))
+            else:
+                symbols = "".join(rng.choice(list(ALPHABET), int(rng.integers(4, 13))))
+                codes.append(_code(symbols, reading, span_deg=float(rng.uniform(40.0, 170.0))))
+        steps = np.sort(rng.choice(CURRENT_STEP - 1, size=CANDIDATES, replace=False))
+        ids = np.arange(CANDIDATES, dtype=np.int64) * 10 + 3
+        return Candidates(ids, codes, headings, steps.astype(np.int64))
+
+
+def _code(symbols: str, compass: float | None, *, span_deg: float = 120.0) -> Code:
+    """A code with ``symbols`` spread evenly over ``span_deg`` degrees of bearing (fov 180),
+    whose outline is its symbols' points in the robot frame (``x = r cos b, y = r sin b``)."""
+    n = len(symbols)
+    bearings = np.linspace(-0.5, 0.5, n) * math.radians(span_deg) if n > 1 else np.zeros(n)
+    ranges = 10.0 * (1.0 + 0.25 * np.sin(np.arange(n)))
+    descriptors = np.column_stack([bearings, ranges]).astype(np.float32).reshape(n, 2)
+    b, r = descriptors[:, 0].astype(np.float64), descriptors[:, 1].astype(np.float64)
+    outline = np.column_stack([r * np.cos(b), r * np.sin(b)]).astype(np.float32).reshape(n, 2)
+    return Code(symbols, descriptors, math.pi, 100.0, compass, outline)
+
+
+def _fresh(candidates: Candidates, *, compass: bool) -> Candidates:
+    """A copy of ``candidates`` with new arrays and new codes; with ``compass`` off, no
+    candidate has a reading."""
+    codes = [copy_code(c, compass=compass) for c in candidates.codes]
+    readings = candidates.compass.copy() if compass else np.full(len(candidates), np.nan)
+    return Candidates(candidates.ids.copy(), codes, readings, candidates.steps.copy())
 
 
 # -- running select ----------------------------------------------------------------------------
 
 
-def _select(
-    loop_filter: LoopFilter, current: Code, step: int, candidates: Candidates, what: str
-) -> Any:
+def _select(loop_filter: Any, current: Code, candidates: Candidates, what: str) -> Any:
     try:
-        return loop_filter.select(current, step, candidates)
+        return loop_filter.select(current, CURRENT_STEP, candidates)
     except ConformanceError:
         raise
     except Exception as exc:
@@ -275,14 +229,12 @@ def _positions(result: Any, n: int, what: str) -> NDArray[np.intp]:
     positions = result.astype(np.intp)
     outside = np.flatnonzero((positions < 0) | (positions >= n))
     if outside.size:
-        bad = int(positions[outside[0]])
         raise ConformanceError(
-            f"select() on {what} returned position {bad}, which is not a candidate (there are "
-            f"{n}); return a subset of the positions it was given, range(len(candidates)), "
-            f"never new ones."
+            f"select() on {what} returned position {int(positions[outside[0]])}, which is not a "
+            f"candidate (there are {n}); return a subset of the positions it was given, "
+            f"range(len(candidates)), never new ones."
         )
-    steps = np.diff(positions)
-    back = np.flatnonzero(steps <= 0)
+    back = np.flatnonzero(np.diff(positions) <= 0)
     if back.size:
         i = int(back[0])
         raise ConformanceError(
@@ -293,17 +245,21 @@ def _positions(result: Any, n: int, what: str) -> NDArray[np.intp]:
     return positions
 
 
-def _scenarios_for(capabilities: Iterable[str]) -> list[Scenario]:
-    needs_compass = "needs-compass" in set(capabilities)
-    return [s for s in filter_scenarios() if s.needs_compass or not needs_compass]
+def _kept(loop_filter: Any, current: Code, candidates: Candidates, what: str) -> NDArray[np.intp]:
+    """The positions ``select`` keeps, checked by :func:`_positions`."""
+    return _positions(_select(loop_filter, current, candidates, what), len(candidates), what)
 
 
-def _select_in(loop_filter: LoopFilter, scenario: Scenario) -> Any:
+def _scenarios(impl: Checked, kit: FilterKit) -> list[Scenario]:
+    """The kit's scenarios, but those with the compass off for a filter that needs it."""
+    needs_compass = "needs-compass" in source(impl, kit.slot).capabilities
+    return [s for s in kit.scenarios if s.needs_compass or not needs_compass]
+
+
+def _select_in(loop_filter: Any, scenario: Scenario) -> Any:
     """``select`` on a scenario; a ConfigError with the compass off gets a hint."""
     try:
-        return _select(
-            loop_filter, scenario.current, CURRENT_STEP, scenario.candidates, scenario.what
-        )
+        return _select(loop_filter, scenario.current, scenario.candidates, scenario.what)
     except ConformanceError as exc:
         if scenario.needs_compass or "raised ConfigError" not in str(exc):
             raise
@@ -315,16 +271,16 @@ def _select_in(loop_filter: LoopFilter, scenario: Scenario) -> Any:
 # -- the checks --------------------------------------------------------------------------------
 
 
-def check_filter_builds(impl_or_factory: FilterSource, options: object = None) -> None:
-    """Check that the filter builds from its default options and has ``select``.
+def check_filter_builds(impl: Checked, kit: FilterKit) -> None:
+    """Check that the filter builds from the kit's options and has ``select``.
 
     Raises:
         ConformanceError: the factory raised, or its result has no callable ``select``.
     """
-    make_filter(impl_or_factory, options)
+    kit.build(impl)
 
 
-def check_filter_returns_subset(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_returns_subset(impl: Checked, kit: FilterKit) -> None:
     """Check that ``select`` returns a subset of its input positions on every kit scenario.
 
     The result must be a 1-D integer numpy array, strictly increasing, every position in
@@ -334,13 +290,12 @@ def check_filter_returns_subset(impl_or_factory: FilterSource, options: object =
     Raises:
         ConformanceError: a result is not such an array, or ``select`` raised.
     """
-    capabilities = source(impl_or_factory, "loop filter").capabilities
-    loop_filter = make_filter(impl_or_factory, options)
-    for scenario in _scenarios_for(capabilities):
+    loop_filter = kit.build(impl)
+    for scenario in _scenarios(impl, kit):
         _positions(_select_in(loop_filter, scenario), len(scenario.candidates), scenario.what)
 
 
-def check_filter_idempotent(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_idempotent(impl: Checked, kit: FilterKit) -> None:
     """Check that filtering what ``select`` kept keeps all of it again.
 
     For every kit scenario, ``select`` on ``candidates.take(kept)`` must return
@@ -349,18 +304,17 @@ def check_filter_idempotent(impl_or_factory: FilterSource, options: object = Non
     Raises:
         ConformanceError: the second pass drops or reorders candidates the first one kept.
     """
-    capabilities = source(impl_or_factory, "loop filter").capabilities
-    loop_filter = make_filter(impl_or_factory, options)
-    for scenario in _scenarios_for(capabilities):
+    loop_filter = kit.build(impl)
+    for scenario in _scenarios(impl, kit):
         first = _positions(
             _select_in(loop_filter, scenario), len(scenario.candidates), scenario.what
         )
         kept = scenario.candidates.take(first)
-        again_what = f"the {len(kept)} candidates it kept of {scenario.what}"
-        again = _positions(
-            _select(loop_filter, scenario.current, CURRENT_STEP, kept, again_what),
-            len(kept),
-            again_what,
+        again = _kept(
+            loop_filter,
+            scenario.current,
+            kept,
+            f"the {len(kept)} candidates it kept of {scenario.what}",
         )
         if not np.array_equal(again, np.arange(len(kept))):
             dropped = sorted(set(range(len(kept))) - set(again.tolist()))
@@ -373,28 +327,7 @@ def check_filter_idempotent(impl_or_factory: FilterSource, options: object = Non
             )
 
 
-def _snapshot(current: Code, candidates: Candidates) -> tuple[Any, ...]:
-    codes = list(candidates.codes)
-    contents = [
-        (c.symbols, c.descriptors.copy(), c.fov, c.max_range, c.compass, _outline(c)) for c in codes
-    ]
-    arrays = {n: getattr(candidates, n).copy() for n in ("ids", "compass", "steps")}
-    head = (current.symbols, current.descriptors.copy(), current.compass, _outline(current))
-    return codes, contents, arrays, head
-
-
-def _outline(code: Code) -> NDArray[np.float32]:
-    """A copy of the code's outline (no points when it has none)."""
-    if code.outline is None:
-        return np.empty((0, 2), dtype=np.float32)
-    return np.array(code.outline, copy=True)
-
-
-def _same(a: NDArray[Any], b: NDArray[Any]) -> bool:
-    return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
-
-
-def check_filter_does_not_mutate(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_does_not_mutate(impl: Checked, kit: FilterKit) -> None:
     """Check that ``select`` changes neither the candidates nor the current code.
 
     The candidates' arrays are writeable (as a learner's may be): the ids, compass readings and
@@ -404,63 +337,45 @@ def check_filter_does_not_mutate(impl_or_factory: FilterSource, options: object 
     Raises:
         ConformanceError: something the filter was given changed; the message names it.
     """
-    capabilities = source(impl_or_factory, "loop filter").capabilities
-    loop_filter = make_filter(impl_or_factory, options)
-    for scenario in _scenarios_for(capabilities):
-        current, candidates = scenario.current, scenario.candidates
-        codes, contents, arrays, head = _snapshot(current, candidates)
+    loop_filter = kit.build(impl)
+    # the kit gives fresh copies: a second set of scenarios is what the first one was given
+    for scenario, then in zip(_scenarios(impl, kit), _scenarios(impl, kit), strict=True):
+        codes = list(scenario.candidates.codes)
         _select_in(loop_filter, scenario)
-        fix = "work on a copy (np.subtract(a, b) instead of a -= b, sorted() instead of .sort())"
-        for name, before in arrays.items():
-            if not _same(before, getattr(candidates, name)):
-                raise ConformanceError(
-                    f"select() on {scenario.what} changed candidates.{name}; a filter must not "
-                    f"change what it is given: {fix}."
-                )
-        now = list(candidates.codes)
-        if len(now) != len(codes) or any(a is not b for a, b in zip(now, codes, strict=True)):
+        changed = _change(scenario, then, codes)
+        if changed:
             raise ConformanceError(
-                f"select() on {scenario.what} changed candidates.codes (reordered, added or "
-                f"removed codes); a filter must not change what it is given: {fix}."
-            )
-        for i, (code, (symbols, descriptors, fov, max_range, compass, points)) in enumerate(
-            zip(now, contents, strict=True)
-        ):
-            if (
-                (code.symbols, code.fov, code.max_range, code.compass)
-                != (symbols, fov, max_range, compass)
-                or not _same(descriptors, code.descriptors)
-                or not _same(points, _outline(code))
-            ):
-                raise ConformanceError(
-                    f"select() on {scenario.what} changed the code of candidate {i}; a filter "
-                    f"must not change what it is given: {fix}."
-                )
-        if (
-            current.symbols != head[0]
-            or not _same(head[1], current.descriptors)
-            or not _same(head[3], _outline(current))
-        ):
-            raise ConformanceError(
-                f"select() on {scenario.what} changed the current code; a filter must not "
-                f"change what it is given: {fix}."
+                f"select() on {scenario.what} changed {changed}; a filter must not change what "
+                f"it is given: work on a copy (np.subtract(a, b) instead of a -= b, sorted() "
+                f"instead of .sort())."
             )
 
 
-def check_filter_handles_empty(impl_or_factory: FilterSource, options: object = None) -> None:
+def _change(scenario: Scenario, then: Scenario, codes: list[Code]) -> str | None:
+    """What ``select`` changed of the scenario, which was ``then`` and held ``codes``."""
+    given = scenario.candidates
+    for name in ("ids", "compass", "steps"):
+        if not np.array_equal(getattr(given, name), getattr(then.candidates, name), equal_nan=True):
+            return f"candidates.{name}"
+    now = list(given.codes)
+    if len(now) != len(codes) or any(a is not b for a, b in zip(now, codes, strict=True)):
+        return "candidates.codes (reordered, added or removed codes)"
+    for i, (a, b) in enumerate(zip(now, then.candidates.codes, strict=True)):
+        if not a.equals(b):
+            return f"the code of candidate {i}"
+    return None if scenario.current.equals(then.current) else "the current code"
+
+
+def check_filter_handles_empty(impl: Checked, kit: FilterKit) -> None:
     """Check that ``select`` on no candidates returns an empty integer array.
 
     Raises:
         ConformanceError: ``select`` raised, or returned something other than no positions.
     """
-    loop_filter = make_filter(impl_or_factory, options)
-    what = "an empty candidate set"
-    _positions(
-        _select(loop_filter, current_code(), CURRENT_STEP, empty_candidates(), what), 0, what
-    )
+    _kept(kit.build(impl), kit.current(), kit.empty, "an empty candidate set")
 
 
-def check_filter_needs_compass(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_needs_compass(impl: Checked, kit: FilterKit) -> None:
     """Check that a filter declaring ``"needs-compass"`` refuses a view without a reading.
 
     Given a current code with ``compass=None`` (the compass is off), ``select`` must raise
@@ -470,10 +385,9 @@ def check_filter_needs_compass(impl_or_factory: FilterSource, options: object = 
     Raises:
         ConformanceError: ``select`` returned, or raised another exception.
     """
-    loop_filter = make_filter(impl_or_factory, options)
-    candidates = kit_candidates(compass=False)
+    loop_filter = kit.build(impl)
     try:
-        loop_filter.select(current_code(compass=False), CURRENT_STEP, candidates)
+        loop_filter.select(kit.current(compass=False), CURRENT_STEP, kit.no_compass)
     except ConfigError as exc:
         if "compass" not in str(exc).lower():
             raise ConformanceError(
@@ -495,25 +409,7 @@ def check_filter_needs_compass(impl_or_factory: FilterSource, options: object = 
     )
 
 
-def _heading_candidates(current_deg: float, offsets_deg: list[float]) -> Candidates:
-    headings = [
-        math.radians(current_deg + o) if math.isfinite(o) else math.nan for o in offsets_deg
-    ]
-    codes = [kit_code("UDTOUDTO", None if math.isnan(h) else h, span_deg=150.0) for h in headings]
-    n = len(codes)
-    return Candidates(
-        np.arange(n, dtype=np.int64) * 7 + 1,
-        codes,
-        np.array(headings, dtype=np.float64),
-        np.arange(n, dtype=np.int64) * 5 + 2,
-    )
-
-
-def _wrapped_deg(offset: float) -> float:
-    return abs((offset + 180.0) % 360.0 - 180.0)
-
-
-def check_filter_heading_limit(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_heading_limit(impl: Checked, kit: FilterKit) -> None:
     """Check that a ``"heading-filter"`` keeps exactly the candidates within ``limit_deg``.
 
     With its default ``limit_deg`` and with 45 degrees, and a current heading of 179 degrees:
@@ -525,38 +421,34 @@ def check_filter_heading_limit(impl_or_factory: FilterSource, options: object = 
         ConformanceError: the options have no ``limit_deg``, or a candidate is kept or dropped
             wrongly; the message names its heading.
     """
-    src = source(impl_or_factory, "loop filter")
-    options_type, where = src.options, src.where
-    base = kit_options(options_type, options, where)
+    src = source(impl, kit.slot)
+    base = kit_options(src.options, kit.options, src.where)
     default_limit = getattr(base, "limit_deg", None)
     if (
-        base is None
-        or not dataclasses.is_dataclass(base)
+        not dataclasses.is_dataclass(base)
         or isinstance(base, type)
         or not isinstance(default_limit, int | float)
     ):
         raise ConformanceError(
-            f"{where} declares 'heading-filter' but its options have no number 'limit_deg'; a "
-            f"heading filter's limit is its option limit_deg, in degrees."
+            f"{src.where} declares 'heading-filter' but its options have no number 'limit_deg'; "
+            f"a heading filter's limit is its option limit_deg, in degrees."
         )
     for limit in (float(default_limit), 45.0):
-        opts = dataclasses.replace(base, limit_deg=limit)
-        loop_filter = make_filter(impl_or_factory, opts)
+        loop_filter = kit.build(impl, options=dataclasses.replace(base, limit_deg=limit))
         inside = [0.0, 0.5 * limit, -0.5 * limit, 0.9 * limit, -0.9 * limit]
         inside += [0.9 * limit + 360.0, -0.5 * limit - 720.0]
         outside = [1.1 * limit, -1.1 * limit, 2.0 * limit, 180.0, -1.1 * limit + 360.0]
-        offsets = inside + outside + [math.nan]
-        candidates = _heading_candidates(CURRENT_HEADING_DEG, offsets)
-        what = f"candidates around a current heading of {CURRENT_HEADING_DEG} deg"
-        kept = set(
-            _positions(
-                _select(loop_filter, current_code(), CURRENT_STEP, candidates, what),
-                len(candidates),
-                what,
-            ).tolist()
+        offsets = [*inside, *outside, math.nan]
+        headings = [math.radians(CURRENT_HEADING_DEG + o) for o in offsets]
+        candidates = Candidates(
+            np.arange(len(offsets), dtype=np.int64) * 7 + 1,
+            [_code("UDTOUDTO", None if math.isnan(h) else h, span_deg=150.0) for h in headings],
+            np.array(headings, dtype=np.float64),
+            np.arange(len(offsets), dtype=np.int64) * 5 + 2,
         )
+        what = f"candidates around a current heading of {CURRENT_HEADING_DEG} deg"
+        kept = set(_kept(loop_filter, kit.current(), candidates, what).tolist())
         for i, offset in enumerate(offsets):
-            heading = CURRENT_HEADING_DEG + offset
             if math.isnan(offset):
                 if i in kept:
                     raise ConformanceError(
@@ -564,24 +456,25 @@ def check_filter_heading_limit(impl_or_factory: FilterSource, options: object = 
                         f"(NaN) but was kept; drop candidates without a reading."
                     )
                 continue
-            apart = _wrapped_deg(offset)
+            apart = abs((offset + 180.0) % 360.0 - 180.0)
+            where = (
+                f"with limit_deg = {limit:g}, candidate {i} at heading "
+                f"{CURRENT_HEADING_DEG + offset:g} deg, {apart:g} deg from the current "
+                f"{CURRENT_HEADING_DEG:g} deg"
+            )
+            wrapping = "wrapping differences to [-180, 180] degrees"
             if apart <= 0.9 * limit and i not in kept:
                 raise ConformanceError(
-                    f"with limit_deg = {limit:g}, candidate {i} at heading {heading:g} deg, "
-                    f"{apart:g} deg from the current {CURRENT_HEADING_DEG:g} deg, was dropped; "
-                    f"keep candidates within limit_deg, wrapping differences to [-180, 180] "
-                    f"degrees."
+                    f"{where}, was dropped; keep candidates within limit_deg, {wrapping}."
                 )
             if apart >= 1.1 * limit and i in kept:
                 raise ConformanceError(
-                    f"with limit_deg = {limit:g}, candidate {i} at heading {heading:g} deg, "
-                    f"{apart:g} deg from the current {CURRENT_HEADING_DEG:g} deg, was kept; "
-                    f"drop candidates whose heading differs by more than limit_deg, wrapping "
-                    f"differences to [-180, 180] degrees."
+                    f"{where}, was kept; drop candidates whose heading differs by more than "
+                    f"limit_deg, {wrapping}."
                 )
 
 
-def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = None) -> None:
+def check_filter_needs_oracle(impl: Checked, kit: FilterKit) -> None:
     """Check that a filter declaring ``"needs-oracle"`` asks the oracle and counts its calls.
 
     Without an oracle (``context.oracle is None``) its factory must raise
@@ -594,93 +487,85 @@ def check_filter_needs_oracle(impl_or_factory: FilterSource, options: object = N
         ConformanceError: the factory builds without an oracle, or the calls are not asked,
             not counted, or their answers not followed.
     """
-    src = source(impl_or_factory, "loop filter")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
+    src = source(impl, kit.slot)
     try:
-        factory(opts, make_context(oracle=None))
+        src.factory(
+            kit_options(src.options, kit.options, src.where),
+            dataclasses.replace(kit.context(kit.seed), oracle=None),
+        )
     except ConfigError:
         pass
     except Exception as exc:
         raise ConformanceError(
-            f"{where} without an oracle raised {type(exc).__name__}: {exc}; a filter declaring "
-            f"'needs-oracle' must raise viewatlas.core.errors.ConfigError when context.oracle is "
-            f"None (it cannot run on replayed logs)."
+            f"{src.where} without an oracle raised {type(exc).__name__}: {exc}; a filter "
+            f"declaring 'needs-oracle' must raise viewatlas.core.errors.ConfigError when "
+            f"context.oracle is None (it cannot run on replayed logs)."
         ) from None
     else:
         raise ConformanceError(
-            f"{where} built without an oracle (context.oracle is None) but declares "
+            f"{src.where} built without an oracle (context.oracle is None) but declares "
             f"'needs-oracle'; raise viewatlas.core.errors.ConfigError saying it needs the "
             f"simulator's oracle."
         )
     oracle = CountingOracle()
-    loop_filter = make_filter(impl_or_factory, options, oracle=oracle)
+    loop_filter = build(impl, kit.slot, kit.context(kit.seed, oracle), kit.options, needs=kit.needs)
     if not isinstance(getattr(loop_filter, "calls", None), int):
         raise ConformanceError(
-            f"{where} declares 'needs-oracle' but has no int attribute 'calls'; count the "
+            f"{src.where} declares 'needs-oracle' but has no int attribute 'calls'; count the "
             f"oracle's calls in it (the run reports it)."
         )
-    candidates = kit_candidates()
-    what = "the 64 mixed candidates"
-    kept = _positions(
-        _select(loop_filter, current_code(), CURRENT_STEP, candidates, what),
-        len(candidates),
-        what,
-    )
-    calls = getattr(loop_filter, "calls", None)
+    candidates = kit.mixed
+    kept = _kept(loop_filter, kit.current(), candidates, _MIXED)
     if oracle.calls == 0:
         raise ConformanceError(
-            f"select() on {what} (a doubtful case: many candidates) never called the oracle; a "
+            f"select() on {_MIXED} (a doubtful case: many candidates) never called the oracle; a "
             f"filter declaring 'needs-oracle' asks context.oracle(current_step, "
             f"candidate_step)."
         )
-    if calls != oracle.calls:
+    if loop_filter.calls != oracle.calls:
         raise ConformanceError(
-            f"select() on {what} called the oracle {oracle.calls} times but its attribute "
-            f"'calls' says {calls!r}; count every call (the run reports it)."
+            f"select() on {_MIXED} called the oracle {oracle.calls} times but its attribute "
+            f"'calls' says {loop_filter.calls!r}; count every call (the run reports it)."
         )
     confirmed = oracle.confirmed(CURRENT_STEP)
     for position in kept.tolist():
         step = int(candidates.steps[position])
         if step not in confirmed:
             raise ConformanceError(
-                f"select() on {what} kept candidate {position} (step {step}), which the oracle "
+                f"select() on {_MIXED} kept candidate {position} (step {step}), which the oracle "
                 f"did not confirm; keep only candidates the oracle confirms."
             )
 
 
-# -- the catalogue ---------------------------------------------------------------------------
+# -- the catalogue -----------------------------------------------------------------------------
 
+KIT = FilterKit
+"""The kit the ``loop_filters`` checks take."""
 
-def _check(
-    check: Callable[[FilterSource], None], *, requires: Iterable[str] = (), gate: bool = False
-) -> SlotCheck:
-    def run(impl: Implementation, world: object) -> None:
-        check(impl)
-
-    return SlotCheck("loop_filters", check.__name__, run, requires=frozenset(requires), gate=gate)
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _check(check_filter_builds, gate=True),
-    _check(check_filter_returns_subset),
-    _check(check_filter_idempotent),
-    _check(check_filter_does_not_mutate),
-    _check(check_filter_handles_empty),
-    _check(check_filter_needs_compass, requires=("needs-compass",)),
-    _check(check_filter_heading_limit, requires=("heading-filter",)),
-    _check(check_filter_needs_oracle, requires=("needs-oracle",)),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("loop_filters", check, **how)
+    for check, how in (
+        (check_filter_builds, {"gate": True}),
+        (check_filter_returns_subset, {}),
+        (check_filter_idempotent, {}),
+        (check_filter_does_not_mutate, {}),
+        (check_filter_handles_empty, {}),
+        (check_filter_needs_compass, {"requires": ("needs-compass",)}),
+        (check_filter_heading_limit, {"requires": ("heading-filter",)}),
+        (check_filter_needs_oracle, {"requires": ("needs-oracle",)}),
+    )
 )
 """The checks of the ``loop_filters`` slot, in the order they run."""
 
 
 __all__ = [
+    "CANDIDATES",
     "CHECKS",
     "CURRENT_HEADING_DEG",
     "CURRENT_STEP",
-    "KIT_LIMITS",
+    "KIT",
     "CountingOracle",
-    "FilterSource",
+    "FilterKit",
     "Scenario",
     "check_filter_builds",
     "check_filter_does_not_mutate",
@@ -690,11 +575,4 @@ __all__ = [
     "check_filter_needs_compass",
     "check_filter_needs_oracle",
     "check_filter_returns_subset",
-    "current_code",
-    "empty_candidates",
-    "filter_scenarios",
-    "kit_candidates",
-    "kit_code",
-    "make_context",
-    "make_filter",
 ]

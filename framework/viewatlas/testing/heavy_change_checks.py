@@ -8,40 +8,32 @@ symmetric when it declares the capability ``"symmetric"``, give in :meth:`compar
 decisions of :meth:`compare`, decide from what the EP edits (not only from how many edits there
 are), leave its inputs unchanged, and give results of the right types.
 
-Checks of one built test take ``(test, codes=None)``; checks that build tests themselves take
-``(impl_or_factory, options=None)``. The codes default to :func:`heavy_change_codes`: hand-built
-codes in the layout of the default encoder ``singular-points`` (columns bearing, range, near,
-far, vertex angle, left face, right face), as a flow of views one small command apart, plus an
-empty code, a code of one symbol and a full-circle code. Each carries an outline (its symbols'
-points in the robot frame, and a step's far point: :func:`outline_of`), so that a test comparing
-views by their geometry is checked too. Build a test for your own checks with
-:func:`make_heavy_change`; pass codes of your own encoder when your test needs its columns.
+Every check is ``check_heavy_change_*(impl, kit)`` with a :class:`HeavyChangeKit`: it builds
+the test, and gives the codes it is checked on. The codes are what a view encoder (the default
+``singular-points`` unless the kit names another) makes of views cast in the world: a flow of
+views one small command apart, views of nearly the same places, a view with no returns, one of
+three beams, a full-circle one, and a block seen near and far. So a test is checked on the codes
+it will meet, whatever columns its encoder gives them.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
 from rapidfuzz.distance import Levenshtein
 
-from viewatlas.core.contracts import (
-    BEARING,
-    RANGE,
-    Code,
-    ComponentContext,
-    HeavyChange,
-)
-from viewatlas.core.registry import Implementation
+from viewatlas.core.contracts import Code, HeavyChange, View
 from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
-from viewatlas.world.world import World
-
-HeavyChangeSource = Implementation | Callable[..., Any]
-"""A registered heavy-change implementation, or a bare factory ``factory(options, context)``."""
+from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.samples import bearings_of, copy_code, range_views
 
 BATCH = 120
 """How many codes :func:`check_heavy_change_many_matches_single` passes to ``compare_many``."""
@@ -49,171 +41,137 @@ SCORE_TOLERANCE = 1e-9
 """How far (relative) two scores that must be equal may differ."""
 OPS = frozenset({"replace", "insert", "delete"})
 """The operations of a prescription."""
-_FAR = 3
-"""The descriptor column of a step's far range in the ``singular-points`` layout."""
+DEFAULT_ENCODER = "singular-points"
+"""The encoder whose codes the kit compares, unless :attr:`HeavyChangeKit.encoder` says."""
+DEFAULT_ENCODER_OPTIONS: Mapping[str, object] = MappingProxyType({"outline_points": 96})
+"""Its options: it keeps each view's outline, so that tests comparing views by their
+geometry (as ``overlap`` does) are checked too, on the laser-log configuration's outline."""
+STEP = (0.4, math.radians(1.5))
+"""A small command of the kit's flow: forward distance (world units) and turn (radians)."""
 
 
-# -- codes ---------------------------------------------------------------------------------------
+# -- the kit ---------------------------------------------------------------------------------------
 
 
-def code_of(
-    symbols: str,
-    points: Sequence[Sequence[float]],
-    *,
-    fov: float = math.pi,
-    max_range: float = 141.4,
-) -> Code:
-    """A code in the ``singular-points`` layout from ``(bearing_deg, range[, far])`` points.
+@dataclass(frozen=True, eq=False)
+class HeavyChangeKit(Kit):
+    """Builds heavy-change tests, and the codes they are checked on.
 
-    A step (U, D) gets its near range and far range (``far`` or twice the range); a vertex
-    (T, O) a vertex angle of 90 degrees and faces of 10 units. The code's outline, for tests
-    that compare views by their geometry, is :func:`outline_of` its symbols and rows.
+    Every code is what an encoder makes of a view cast in the world, so the checks assume
+    nothing of a code's descriptor columns: a test is checked on the codes of the encoder it
+    is meant to run with (:attr:`encoder`).
+
+    Attributes:
+        encoder: the view encoder whose codes the tests compare: a registered name, an
+            :class:`~viewatlas.core.registry.Implementation` or a bare factory.
+        encoder_options: the options it is built with (as :attr:`Kit.options` are given).
     """
-    rows = np.zeros((len(symbols), 7), dtype=np.float64)
-    for k, (letter, point) in enumerate(zip(symbols, points, strict=True)):
-        bearing, r = float(point[0]), float(point[1])
-        rows[k, BEARING] = math.radians(bearing)
-        rows[k, RANGE] = r
-        rows[k, 2] = r
-        if letter in "UD":
-            rows[k, _FAR] = float(point[2]) if len(point) > 2 else 2.0 * r
-        else:
-            rows[k, _FAR] = r
-            rows[k, 4] = math.radians(90.0)
-            rows[k, 5:7] = 10.0
-    descriptors = rows.astype(np.float32)
-    return Code(symbols, descriptors, fov, max_range, None, outline_of(symbols, descriptors))
 
+    slot: ClassVar[str] = "heavy_change"
+    needs: ClassVar[str] = "A heavy-change test needs compare(a, b) and compare_many(a, others)."
 
-def outline_of(symbols: str, rows: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
-    """The outline of a code in the ``singular-points`` layout: each symbol's point
-    ``x = r cos b, y = r sin b`` in the robot frame (bearing ``b``, range ``r``), and for a
-    step (U, D) also its far point, at the far range on the same bearing; in scan order, as
-    an ``(m, 2)`` float32 array.
-    """
-    points: list[tuple[float, float]] = []
-    for letter, row in zip(symbols, rows, strict=True):
-        bearing = float(row[BEARING])
-        c, s = math.cos(bearing), math.sin(bearing)
-        points.append((float(row[RANGE]) * c, float(row[RANGE]) * s))
-        if letter in "UD":
-            points.append((float(row[_FAR]) * c, float(row[_FAR]) * s))
-    return np.array(points, dtype=np.float32).reshape(-1, 2)
+    encoder: Checked | str = DEFAULT_ENCODER
+    encoder_options: object = field(default_factory=lambda: DEFAULT_ENCODER_OPTIONS)
 
+    @functools.cached_property
+    def encode(self) -> Callable[[View], Code]:
+        """The encoder's ``encode``, built with its default options."""
+        encoder = self.encoder
+        if isinstance(encoder, str):
+            from viewatlas.host import PluginHost
 
-def heavy_change_codes() -> list[Code]:
-    """The kit's codes: a short flow of views one small command apart, and special cases.
-
-    The flow: a room corner far to the right, a near block ahead whose right edge slides and
-    whose far side changes, a far vertex, then a near object appearing from behind the block
-    (a heavy change for any sensible test); then an empty code, a code of one symbol at the
-    edge of the field of view, and a full-circle code.
-    """
-    flow = [
-        code_of("ODUT", [(-40, 45), (-8, 9, 30), (12, 9, 40), (50, 70)]),
-        code_of("ODUT", [(-41, 44), (-8.5, 8.7, 30), (12.5, 8.7, 41), (50.5, 69)]),
-        code_of("ODTT", [(-42, 43), (-9, 8.4, 30), (13, 8.4), (51, 68)]),
-        code_of(
-            "ODUDUT",
-            [(-43, 42), (-9.5, 8.1, 30), (13.5, 8.1, 14), (20, 10, 30), (28, 10.5, 42), (52, 67)],
-        ),
-        code_of(
-            "ODUDUT",
-            [(-44, 41), (-10, 7.8, 29), (14, 7.8, 14), (21, 9.6, 29), (29, 10, 41), (53, 66)],
-        ),
-    ]
-    special = [
-        code_of("", []),
-        code_of("T", [(87, 20)]),
-        code_of("UDTO", [(-170, 5, 9), (-60, 5, 9), (30, 12), (120, 30)], fov=2 * math.pi),
-    ]
-    return flow + special
-
-
-def perturbed_codes(codes: Sequence[Code], count: int, seed: int = 0) -> list[Code]:
-    """``count`` variants of ``codes``: bearings and ranges jittered, symbols dropped, seeded.
-
-    A variant of a code with an outline gets the outline of its jittered rows
-    (:func:`outline_of`).
-    """
-    rng = np.random.default_rng(seed)
-    variants = []
-    for k in range(count):
-        base = codes[k % len(codes)]
-        rows = np.array(base.descriptors, dtype=np.float64)
-        keep = np.ones(len(base), dtype=bool)
-        if len(base) > 1 and rng.random() < 0.3:
-            keep[rng.integers(len(base))] = False
-        rows[:, BEARING] += rng.normal(0.0, math.radians(1.0), len(base))
-        rows[:, RANGE:4] *= rng.uniform(0.97, 1.03, (len(base), 1))
-        symbols = "".join(c for c, k2 in zip(base.symbols, keep, strict=True) if k2)
-        kept = rows[keep].astype(np.float32)
-        variants.append(
-            Code(
-                symbols,
-                kept,
-                base.fov,
-                base.max_range,
-                base.compass,
-                None if base.outline is None else outline_of(symbols, kept),
-            )
+            encoder = PluginHost().implementation("view_encoder", encoder)
+        built = build(
+            encoder,
+            "view_encoder",
+            component_context("view_encoder", seed=self.seed),
+            self.encoder_options,
+            needs="The heavy-change kit needs a view encoder with encode(view).",
         )
-    return variants
+        return cast("Callable[[View], Code]", built.encode)
 
+    @functools.cached_property
+    def flow_poses(self) -> NDArray[np.float64]:
+        """Five poses from the robot's start, one small command (:data:`STEP`) apart."""
+        start = self.scene_world.robot.start
+        headings = start.heading + STEP[1] * np.arange(5)
+        steps = np.zeros((5, 2))
+        steps[1:] = STEP[0] * np.column_stack([np.cos(headings[:-1]), np.sin(headings[:-1])])
+        xy = np.array([start.x, start.y]) + np.cumsum(steps, axis=0)
+        return np.column_stack([xy, headings])
 
-def _codes(codes: Sequence[Code] | None) -> list[Code]:
-    return heavy_change_codes() if codes is None else list(codes)
+    @property
+    def codes(self) -> tuple[Code, ...]:
+        """The kit's codes: a flow of views one small command apart, then special cases.
 
+        The flow is cast at :attr:`flow_poses`. Then: a view where every beam is a no-return,
+        a view of three beams, a full-circle view of a square room, and the near and far
+        blocks of :attr:`blocks`. Each call gives fresh copies, so that a test that changes
+        the codes it compares cannot change what the next check is given.
+        """
+        return tuple(copy_code(code) for code in self._codes)
 
-def _copy(code: Code) -> Code:
-    """An equal code that is a different object."""
-    return Code(
-        code.symbols,
-        np.array(code.descriptors, copy=True),
-        code.fov,
-        code.max_range,
-        code.compass,
-        None if code.outline is None else np.array(code.outline, copy=True),
-    )
+    @property
+    def blocks(self) -> tuple[Code, Code, Code]:
+        """Three codes of views with nothing in sight but a block ahead: none, a near one
+        (range 5, 24 degrees wide) and the same block far away (range 120); fresh copies."""
+        empty, near, far = (copy_code(code) for code in self._blocks)
+        return empty, near, far
+
+    @functools.cached_property
+    def _codes(self) -> tuple[Code, ...]:
+        views = range_views(self.scene_world, self.flow_poses)
+        three = View(np.array([3.0, 7.0, 3.5]), bearings_of(3, 60.0), 10.0)
+        full = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+        full.flags.writeable = False
+        ring = 5.0 / np.maximum(np.abs(np.cos(full)), np.abs(np.sin(full)))
+        special = [self._blank, three, View(ring, full, 20.0)]
+        return tuple(self._encoded(views + special)) + self._blocks[1:]
+
+    @functools.cached_property
+    def _blocks(self) -> tuple[Code, Code, Code]:
+        bearings = bearings_of()
+        ahead = np.abs(bearings) <= math.radians(12.0)
+        views = [self._blank]
+        for distance in (5.0, 120.0):
+            ranges = np.where(ahead, distance, np.inf)
+            views.append(View(ranges, bearings, self._blank.max_range))
+        empty, near, far = self._encoded(views)
+        return empty, near, far
+
+    def perturbed(self, count: int, seed: int) -> list[Code]:
+        """``count`` codes of views cast near the flow's poses (seeded jitter of 0.3 units
+        and 1 degree), their ranges scaled by up to 3 %: what a test sees from nearly the
+        same place."""
+        rng = np.random.default_rng(seed)
+        flow = self.flow_poses
+        poses = flow[np.arange(count) % len(flow)].copy()
+        poses[:, :2] += rng.normal(0.0, 0.3, (count, 2))
+        poses[:, 2] += rng.normal(0.0, math.radians(1.0), count)
+        views = range_views(self.scene_world, poses)
+        scaled = [View(v.ranges * rng.uniform(0.97, 1.03), v.bearings, v.max_range) for v in views]
+        return self._encoded(scaled)
+
+    @functools.cached_property
+    def _blank(self) -> View:
+        bearings = bearings_of()
+        return View(np.full(bearings.size, np.inf), bearings, self.scene_world.size * math.sqrt(2))
+
+    def _encoded(self, views: Sequence[View]) -> list[Code]:
+        codes = []
+        for k, view in enumerate(views):
+            try:
+                codes.append(self.encode(view))
+            except Exception as exc:
+                raise ConformanceError(
+                    f"the kit's encoder {self.encoder!r} fails on sample view {k} "
+                    f"({type(exc).__name__}: {exc}); check it with the view-encoder checks first."
+                ) from None
+        return codes
 
 
 def _describe(code: Code, index: int) -> str:
     return f"code {index} ({code.symbols!r})"
-
-
-# -- building tests --------------------------------------------------------------------------------
-
-
-def make_context(*, seed: int = 0) -> ComponentContext:
-    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
-    return component_context("heavy_change", seed=seed)
-
-
-def make_heavy_change(
-    impl_or_factory: HeavyChangeSource, options: object = None, *, seed: int = 0
-) -> Any:
-    """Build a heavy-change test the way a run would, for checking it.
-
-    Args:
-        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
-            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives the
-            default options).
-        options: an options instance, a mapping of option values (checked like a config
-            table), or ``None`` for the defaults.
-        seed: the seed of the test's generator.
-
-    Raises:
-        ConformanceError: the factory raised, or built something without ``compare`` and
-            ``compare_many``.
-    """
-    built = build(
-        impl_or_factory,
-        "heavy_change",
-        make_context(seed=seed),
-        options,
-        needs="A heavy-change test needs compare(a, b) and compare_many(a, others).",
-    )
-    return built
 
 
 def _compare(test: Any, a: Code, b: Code, what: str) -> HeavyChange:
@@ -269,7 +227,7 @@ def _same_score(x: float, y: float) -> bool:
 # -- checks of one built test ----------------------------------------------------------------------
 
 
-def check_heavy_change_result_types(test: Any, codes: Sequence[Code] | None = None) -> None:
+def check_heavy_change_result_types(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check the form of the results of ``compare`` and ``compare_many``.
 
     ``heavy`` must be a ``bool``, ``score`` a finite ``float`` >= 0 (``compare_many`` may give
@@ -281,7 +239,8 @@ def check_heavy_change_result_types(test: Any, codes: Sequence[Code] | None = No
     Raises:
         ConformanceError: a field has the wrong type or an impossible value.
     """
-    codes = _codes(codes)
+    test = kit.build(impl)
+    codes = list(kit.codes)
     for i, a in enumerate(codes):
         for j, b in enumerate(codes):
             what = f"{_describe(a, i)} and {_describe(b, j)}"
@@ -338,7 +297,7 @@ def _check_result(result: HeavyChange, a: Code, b: Code, where: str, finite: boo
             )
 
 
-def check_heavy_change_self_is_not_heavy(test: Any, codes: Sequence[Code] | None = None) -> None:
+def check_heavy_change_self_is_not_heavy(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that a code against itself, or an equal copy, is never a heavy change.
 
     The result must be ``HeavyChange(False, 0.0, ())``: no heavy change, score 0, an empty
@@ -348,9 +307,10 @@ def check_heavy_change_self_is_not_heavy(test: Any, codes: Sequence[Code] | None
     Raises:
         ConformanceError: a code is heavy, scores above 0 or has edits against itself.
     """
-    codes = _codes(codes)
+    test = kit.build(impl)
+    codes = list(kit.codes)
     for i, code in enumerate(codes):
-        copy = _copy(code)
+        copy = copy_code(code)
         for other, how in ((code, "itself"), (copy, "an equal copy")):
             what = f"{_describe(code, i)} against {how}"
             _expect_self(_compare(test, code, other, what), f"compare() of {what}")
@@ -368,7 +328,7 @@ def _expect_self(result: HeavyChange, where: str) -> None:
         )
 
 
-def check_heavy_change_symmetric(test: Any, codes: Sequence[Code] | None = None) -> None:
+def check_heavy_change_symmetric(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that a test declaring ``"symmetric"`` gives the same decision and score both ways.
 
     Every pair of the kit's codes and of perturbed variants of them is compared as ``(a, b)``
@@ -377,8 +337,9 @@ def check_heavy_change_symmetric(test: Any, codes: Sequence[Code] | None = None)
     Raises:
         ConformanceError: the decisions or the scores (within 1e-9, relative) differ.
     """
-    codes = _codes(codes)
-    pool = codes + perturbed_codes(codes, 2 * len(codes), seed=1)
+    test = kit.build(impl)
+    codes = list(kit.codes)
+    pool = codes + kit.perturbed(2 * len(codes), 1)
     for i, a in enumerate(pool):
         for j in range(i + 1, len(pool)):
             b = pool[j]
@@ -393,7 +354,7 @@ def check_heavy_change_symmetric(test: Any, codes: Sequence[Code] | None = None)
                 )
 
 
-def check_heavy_change_many_matches_single(test: Any, codes: Sequence[Code] | None = None) -> None:
+def check_heavy_change_many_matches_single(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that ``compare_many`` gives the decisions ``compare`` gives, pair by pair.
 
     Each kit code is compared with a batch of :data:`BATCH` codes (the kit's codes and
@@ -404,8 +365,9 @@ def check_heavy_change_many_matches_single(test: Any, codes: Sequence[Code] | No
     Raises:
         ConformanceError: a decision, or the result of a pair that is not heavy, differs.
     """
-    codes = _codes(codes)
-    batch = codes + perturbed_codes(codes, max(0, BATCH - len(codes)), seed=2)
+    test = kit.build(impl)
+    codes = list(kit.codes)
+    batch = codes + kit.perturbed(max(0, BATCH - len(codes)), 2)
     for i, a in enumerate(codes):
         if _compare_many(test, a, [], f"{_describe(a, i)} against no codes") != []:
             raise ConformanceError("compare_many() of an empty batch must return [].")
@@ -432,46 +394,45 @@ def check_heavy_change_many_matches_single(test: Any, codes: Sequence[Code] | No
                 )
 
 
-def check_heavy_change_uses_the_prescription(
-    test: Any, codes: Sequence[Code] | None = None
-) -> None:
+def check_heavy_change_uses_the_prescription(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that the decision weighs what the EP edits, not only how many edits it has.
 
-    Two pairs with the same Levenshtein distance (2): a near block ahead (range 5) that
-    vanishes, and the same block far away (range 120) that vanishes. A near object vanishing
-    must score more than a far one (``docs/heavy_change.md``: far objects cost little, near
-    objects appearing or vanishing cost most).
+    The kit's blocks (:attr:`HeavyChangeKit.blocks`): a block ahead at range 5 that vanishes
+    from an empty view (or appears in it), and the same block at range 120. Their codes have
+    the same symbols, so the same Levenshtein distance to the empty code, but a near object
+    vanishing must score more than a far one (``docs/heavy_change.md``: far objects cost
+    little, near objects appearing or vanishing cost most).
 
     Raises:
         ConformanceError: the far pair scores as much as the near one, or more.
     """
-    del codes
-    empty = code_of("", [])
-    near = code_of("DU", [(-12, 5, 40), (12, 5, 40)])
-    far = code_of("DU", [(-12, 120, 140), (12, 120, 140)])
+    test = kit.build(impl)
+    empty, near, far = kit.blocks
     distance = Levenshtein.distance(near.symbols, empty.symbols)
-    for a, b, how in ((near, empty, "vanishes"), (empty, near, "appears")):
-        f_a, f_b = (far, empty) if a is near else (empty, far)
-        near_score = _compare(test, a, b, f"a near block that {how}").score
-        far_score = _compare(test, f_a, f_b, f"a far block that {how}").score
+    for how in ("vanishes", "appears"):
+        pairs = [(near, empty), (far, empty)]
+        if how == "appears":
+            pairs = [(b, a) for a, b in pairs]
+        near_score = _compare(test, *pairs[0], f"a near block that {how}").score
+        far_score = _compare(test, *pairs[1], f"a far block that {how}").score
         if not near_score > far_score:
             raise ConformanceError(
                 f"a near block (range 5) that {how} scores {near_score!r} and the same block far "
                 f"away (range 120) scores {far_score!r}, with the same Levenshtein distance "
-                f"({distance}); "
-                f"weigh the edits of the prescription (near objects appearing or vanishing cost "
-                f"most, far ones little), not only their number."
+                f"({distance}); weigh the edits of the prescription (near objects appearing or "
+                f"vanishing cost most, far ones little), not only their number."
             )
 
 
-def check_heavy_change_does_not_mutate(test: Any, codes: Sequence[Code] | None = None) -> None:
+def check_heavy_change_does_not_mutate(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that ``compare`` and ``compare_many`` leave the codes and the batch unchanged.
 
     Raises:
         ConformanceError: a code's symbols, descriptors, outline or read-only flags changed, or
             the batch list was reordered or resized.
     """
-    codes = _codes(codes)
+    test = kit.build(impl)
+    codes = list(kit.codes)
     kept = [
         (
             c.symbols,
@@ -516,17 +477,16 @@ def check_heavy_change_does_not_mutate(test: Any, codes: Sequence[Code] | None =
         )
 
 
-def check_heavy_change_decision_follows_score(
-    test: Any, codes: Sequence[Code] | None = None
-) -> None:
+def check_heavy_change_decision_follows_score(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that the decision is a threshold on the score: every heavy pair scores more than
     every pair that is not heavy.
 
     Raises:
         ConformanceError: a pair that is not heavy scores at least as much as a heavy one.
     """
-    codes = _codes(codes)
-    pool = codes + perturbed_codes(codes, len(codes), seed=3)
+    test = kit.build(impl)
+    codes = list(kit.codes)
+    pool = codes + kit.perturbed(len(codes), 3)
     heavy: list[tuple[float, str]] = []
     calm: list[tuple[float, str]] = []
     for i, a in enumerate(pool):
@@ -548,19 +508,17 @@ def check_heavy_change_decision_follows_score(
 # -- checks that build tests -----------------------------------------------------------------------
 
 
-def check_heavy_change_builds(impl_or_factory: HeavyChangeSource, options: object = None) -> None:
-    """Check that the test builds from its default options.
+def check_heavy_change_builds(impl: Checked, kit: HeavyChangeKit) -> None:
+    """Check that the test builds from the kit's options (its defaults unless given).
 
     Raises:
         ConformanceError: the factory raised, or built something without ``compare`` and
             ``compare_many``.
     """
-    make_heavy_change(impl_or_factory, options)
+    kit.build(impl)
 
 
-def check_heavy_change_deterministic(
-    impl_or_factory: HeavyChangeSource, options: object = None
-) -> None:
+def check_heavy_change_deterministic(impl: Checked, kit: HeavyChangeKit) -> None:
     """Check that results depend only on the codes: two tests built with the same seed agree,
     and a test gives the same result again after other comparisons (no state leaks through
     caches).
@@ -568,10 +526,10 @@ def check_heavy_change_deterministic(
     Raises:
         ConformanceError: a result differs.
     """
-    codes = heavy_change_codes()
-    pool = codes + perturbed_codes(codes, len(codes), seed=4)
-    first = make_heavy_change(impl_or_factory, options, seed=5)
-    second = make_heavy_change(impl_or_factory, options, seed=5)
+    codes = list(kit.codes)
+    pool = codes + kit.perturbed(len(codes), 4)
+    first = kit.build(impl, seed=5)
+    second = kit.build(impl, seed=5)
     pairs = [(a, b) for a in pool for b in pool]
     before = [_compare(first, a, b, "a pair") for a, b in pairs]
     for a in pool[:3]:
@@ -598,35 +556,22 @@ def check_heavy_change_deterministic(
 
 # -- the catalogue ---------------------------------------------------------------------------------
 
-_OneTestCheck = Callable[[Any, Sequence[Code] | None], None]
+KIT = HeavyChangeKit
+"""The kit the ``heavy_change`` checks take."""
 
-
-def _built(
-    check: _OneTestCheck, *, requires: tuple[str, ...] = (), kind: CheckKind = "contract"
-) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(make_heavy_change(impl), None)
-
-    return SlotCheck("heavy_change", check.__name__, run, requires=frozenset(requires), kind=kind)
-
-
-def _building(check: Callable[..., None], *, gate: bool = False) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(impl)
-
-    return SlotCheck("heavy_change", check.__name__, run, gate=gate)
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _building(check_heavy_change_builds, gate=True),
-    _built(check_heavy_change_result_types),
-    _built(check_heavy_change_self_is_not_heavy),
-    _built(check_heavy_change_symmetric, requires=("symmetric",)),
-    _built(check_heavy_change_many_matches_single),
-    _built(check_heavy_change_uses_the_prescription, kind="quality"),
-    _built(check_heavy_change_decision_follows_score),
-    _built(check_heavy_change_does_not_mutate),
-    _building(check_heavy_change_deterministic),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("heavy_change", check, **how)
+    for check, how in (
+        (check_heavy_change_builds, {"gate": True}),
+        (check_heavy_change_result_types, {}),
+        (check_heavy_change_self_is_not_heavy, {}),
+        (check_heavy_change_symmetric, {"requires": ("symmetric",)}),
+        (check_heavy_change_many_matches_single, {}),
+        (check_heavy_change_uses_the_prescription, {"kind": "quality"}),
+        (check_heavy_change_decision_follows_score, {}),
+        (check_heavy_change_does_not_mutate, {}),
+        (check_heavy_change_deterministic, {}),
+    )
 )
 """The checks of the ``heavy_change`` slot, in the order they run."""
 
@@ -634,8 +579,12 @@ CHECKS: tuple[SlotCheck, ...] = (
 __all__ = [
     "BATCH",
     "CHECKS",
+    "DEFAULT_ENCODER",
+    "DEFAULT_ENCODER_OPTIONS",
+    "KIT",
     "OPS",
     "SCORE_TOLERANCE",
+    "HeavyChangeKit",
     "check_heavy_change_builds",
     "check_heavy_change_decision_follows_score",
     "check_heavy_change_deterministic",
@@ -645,10 +594,4 @@ __all__ = [
     "check_heavy_change_self_is_not_heavy",
     "check_heavy_change_symmetric",
     "check_heavy_change_uses_the_prescription",
-    "code_of",
-    "heavy_change_codes",
-    "make_context",
-    "make_heavy_change",
-    "outline_of",
-    "perturbed_codes",
 ]

@@ -4,29 +4,29 @@
 An inverse memory must train deterministically (two memories trained on the same pairs
 estimate the same), estimate the zero command between a code and itself, estimate commands
 close to the executed ones on held-out pairs, round-trip what it learned through
-``state()``, ``json.dumps`` and ``load_state()``, and change none of the codes or pairs it is
-given.
+``state()``, ``json.dumps`` and ``load_state()``, change none of the codes or pairs it is
+given, and answer the test on reachability (TR) strictly on heading.
 
-The kit needs no simulator for these: it builds its cause-and-effect pairs from exact geometry
-(:func:`exact_pairs`). A field of point landmarks, each with a symbol of the alphabet, is seen
-from a pose as a code whose descriptors are the landmarks' bearings and ranges (columns
-``BEARING`` and ``RANGE``), in scan order, inside the field of view, and whose outline (for
-memories that match views by their geometry) is the landmarks and fixed points on the walls of
-the square field in view, in the robot frame. The robot executes
-"turn, then move ahead" exactly, as ``docs/memory.md`` states it: a landmark at range ``r``
-and bearing ``b`` is then seen at ``r' = sqrt(r^2 + d^2 - 2 r d cos b1)`` and
+Every check is ``check_memory_*(impl, kit)`` with a :class:`MemoryKit`: it builds the memory,
+and gives the cause-and-effect pairs it is trained and measured on. They need no simulator: the
+pairs are exact geometry (:func:`exact_pairs`). A field of point landmarks, each with a symbol
+of the alphabet (:class:`LandmarkField`), is seen from a pose as a code whose descriptors are
+the landmarks' bearings and ranges (columns ``BEARING`` and ``RANGE``), in scan order, inside
+the field of view, and whose outline (for memories that match views by their geometry) is the
+landmarks and fixed points on the walls of the square field in view, in the robot frame. The
+robot executes "turn, then move ahead" exactly, as ``docs/memory.md`` states it: a landmark at
+range ``r`` and bearing ``b`` is then seen at ``r' = sqrt(r^2 + d^2 - 2 r d cos b1)`` and
 ``b' = b1 + atan2(d sin b1, r - d cos b1)`` with ``b1 = b - turn``.
 """
 
 from __future__ import annotations
 
-import copy
 import functools
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,57 +38,39 @@ from viewatlas.core.contracts import (
     Command,
     CommandLimits,
     CommandPair,
-    ComponentContext,
-    InverseMemory,
     Reachability,
 )
 from viewatlas.core.geometry import wrap_angle
-from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
-from viewatlas.testing.building import build, component_context
-from viewatlas.testing.checks import CheckKind, ConformanceError, SlotCheck
-
-MemorySource = Implementation | Callable[..., Any]
-"""A registered inverse-memory implementation, or a bare factory ``factory(options, context)``."""
+from viewatlas.testing.building import KIT_LIMITS
+from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.samples import copy_code
 
 WORKSPACE = 100.0
 """The side of the kit's square landmark field (world units), as the paper's workspace."""
-
-KIT_LIMITS = CommandLimits.for_world(WORKSPACE, 4.0, 0.03)
-"""The kit's command limits: the paper's (turn below 4 degrees, move below 3 units)."""
-
 LANDMARKS = 32
 """The landmarks of the kit's field: about 15 are in view from a pose."""
-
 WALL_POINTS = 96
 """The fixed points on the walls of the kit's field that the outlines hold besides the landmarks:
 about 50 are in view from a pose (an outline of the kit's pairs holds 26 to 98 points, about 65
 on average)."""
-
 TRAINING_PAIRS = 400
 """How many exact pairs the kit trains a memory on."""
-
 HELD_OUT_PAIRS = 80
 """How many held-out exact pairs the kit measures a memory on."""
-
 MIN_ACCEPTED = 0.5
 """The least share of held-out one-command pairs the test on reachability must accept."""
-
 MAX_ACCEPTED_OFF_HEADING = 0.2
 """The largest share of pairs turned :data:`OFF_HEADING_DEG` beyond one command it may accept."""
-
 OFF_HEADING_DEG = 20.0
 """The heading offset of the pairs no single command explains."""
-
 MAX_RMSE_TURN_DEG = 1.0
 """The largest RMS turn error (degrees) on held-out exact pairs the kit accepts."""
-
 MAX_RMSE_MOVE = 0.25
 """The largest RMS move error (fraction of the largest move) on held-out exact pairs."""
-
 MAX_NO_ESTIMATE = 0.2
 """The largest share of held-out exact pairs a memory may leave without an estimate."""
-
 ZERO_TOLERANCE = 1e-9
 """How far from the zero command the estimate between a code and itself may be."""
 
@@ -117,33 +99,24 @@ class LandmarkField:
 
     @classmethod
     def random(
-        cls, rng: np.random.Generator, count: int | None = None, size: float = WORKSPACE
+        cls, rng: np.random.Generator, count: int = LANDMARKS, size: float = WORKSPACE
     ) -> LandmarkField:
-        """``count`` landmarks (:data:`LANDMARKS` when ``None``) uniform in the square
-        ``[0, size]^2`` with random symbols, and the square's :func:`wall_points`."""
-        count = LANDMARKS if count is None else count
+        """``count`` landmarks uniform in the square ``[0, size]^2`` with random symbols, and
+        the square's :func:`wall_points`."""
         points = rng.uniform(0.0, size, (count, 2))
         symbols = "".join(ALPHABET[int(i)] for i in rng.integers(0, len(ALPHABET), count))
         return cls(points, symbols, walls=wall_points(size=size))
 
     def code(self, x: float, y: float, heading: float, columns: int = 2) -> Code:
         """The code seen from pose ``(x, y, heading)``: the landmarks inside the field of view
-        and range, in scan order (increasing bearing), with bearing and range descriptors; its
-        outline is the landmarks and wall points in view, in scan order, in the robot frame.
-
-        Args:
-            x: the position's x.
-            y: the position's y.
-            heading: the heading (radians, counter-clockwise from +x).
-            columns: the descriptor columns (at least 2); columns past ``RANGE`` hold zeros.
-        """
+        and range, in scan order (increasing bearing), with bearing and range descriptors
+        (``columns`` of them, at least 2; those past ``RANGE`` hold zeros); its outline is the
+        landmarks and wall points in view, in scan order, in the robot frame."""
         bearings, ranges, order = self._seen(self.points, x, y, heading)
         descriptors = np.zeros((order.size, max(2, columns)), dtype=np.float32)
         descriptors[:, 0] = bearings[order]
         descriptors[:, 1] = ranges[order]
         symbols = "".join(self.symbols[int(i)] for i in order)
-        # the landmarks and wall points in view, in the robot frame, are the view's outline
-        # (for memories that match views by their geometry)
         everything = self.points if self.walls is None else np.vstack([self.points, self.walls])
         b, r, in_view = self._seen(everything, x, y, heading)
         b, r = b[in_view], r[in_view]
@@ -170,17 +143,10 @@ def wall_points(count: int = WALL_POINTS, size: float = WORKSPACE) -> NDArray[np
     golden = (math.sqrt(5.0) - 1.0) / 2.0
     along = (np.arange(count) * golden % 1.0) * 4.0 * size
     side = (along // size).astype(np.intp)
-    t = along - side * size
     corner = np.array([[0.0, 0.0], [size, 0.0], [size, size], [0.0, size]])
     direction = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
-    points: NDArray[np.float64] = corner[side] + t[:, None] * direction[side]
+    points: NDArray[np.float64] = corner[side] + (along - side * size)[:, None] * direction[side]
     return points
-
-
-def execute(x: float, y: float, heading: float, command: Command) -> tuple[float, float, float]:
-    """The pose after ``command`` from ``(x, y, heading)``: turn in place, then move ahead."""
-    h = heading + command.turn
-    return x + command.move * math.cos(h), y + command.move * math.sin(h), h
 
 
 def exact_pairs(
@@ -197,9 +163,10 @@ def exact_pairs(
 
     Each pair starts at a random pose in the middle of the field (at least 2 units from every
     landmark, so that nothing is under the robot), executes a random command uniform within
-    the limits, and pairs the codes seen before and after. With offsets, the second code is
-    seen from the reached pose turned by ``heading_offset_deg`` (one way or the other, at
-    random) and moved ``sideways`` to its left or right: pairs no single command explains.
+    the limits (turn in place, then move ahead), and pairs the codes seen before and after.
+    With offsets, the second code is seen from the reached pose turned by
+    ``heading_offset_deg`` (one way or the other, at random) and moved ``sideways`` to its
+    left or right: pairs no single command explains.
 
     Args:
         count: the number of pairs.
@@ -222,99 +189,85 @@ def exact_pairs(
             float(rng.uniform(-limits.max_turn, limits.max_turn)),
             float(rng.uniform(0.0, limits.max_move)),
         )
-        before = field.code(x, y, heading, columns)
-        x1, y1, h1 = execute(x, y, heading, command)
+        h1 = heading + command.turn
+        x1, y1 = x + command.move * math.cos(h1), y + command.move * math.sin(h1)
         if heading_offset_deg or sideways:
             sign = rng.choice([-1.0, 1.0], 2)
             x1 -= sign[0] * sideways * math.sin(h1)
             y1 += sign[0] * sideways * math.cos(h1)
             h1 += sign[1] * math.radians(heading_offset_deg)
-        pairs.append(CommandPair(before, command, field.code(x1, y1, h1, columns)))
+        pairs.append(
+            CommandPair(
+                field.code(x, y, heading, columns), command, field.code(x1, y1, h1, columns)
+            )
+        )
     return pairs
 
 
-# -- the kit's pairs ---------------------------------------------------------------------------
+# -- the kit -----------------------------------------------------------------------------------
 
 
-@functools.cache
-def kit_field() -> LandmarkField:
-    """The kit's fixed landmark field (seeded, the same on every machine)."""
-    return LandmarkField.random(rng_for(0, "kit", "inverse_memory", "field"))
+@dataclass(frozen=True, eq=False)
+class MemoryKit(Kit):
+    """Builds inverse memories, and the exact pairs they are trained and measured on.
 
-
-@functools.cache
-def _cached_pairs(kind: str, count: int) -> tuple[CommandPair, ...]:
-    rng = rng_for(0, "kit", "inverse_memory", kind)
-    offset = OFF_HEADING_DEG if kind == "off-heading" else 0.0
-    return tuple(exact_pairs(count, rng, field=kit_field(), heading_offset_deg=offset))
-
-
-def kit_pairs(kind: str = "training", count: int | None = None) -> list[CommandPair]:
-    """The kit's exact pairs of one kind, always the same ones.
-
-    Args:
-        kind: ``"training"`` (:data:`TRAINING_PAIRS` by default), ``"held-out"``
-            (:data:`HELD_OUT_PAIRS`), or ``"off-heading"`` (held-out pairs whose second pose
-            is turned :data:`OFF_HEADING_DEG` beyond the command).
-        count: how many; the kind's default when ``None``.
-
-    Returns:
-        A new list (the pairs themselves are shared and must not be changed).
+    The pairs are seen in one seeded landmark field (:attr:`field`) and are always the same
+    ones, on every machine. Each access gives fresh copies (a new list of new pairs of new
+    codes), so that a memory that changes what it is given cannot change what the next check
+    is given.
     """
-    if kind not in ("training", "held-out", "off-heading"):
-        raise ValueError(f"no kit pairs of kind {kind!r}")
-    default = TRAINING_PAIRS if kind == "training" else HELD_OUT_PAIRS
-    return list(_cached_pairs(kind, default if count is None else count))
 
-
-# -- building memories -------------------------------------------------------------------------
-
-
-def make_context(*, seed: int = 0) -> ComponentContext:
-    """The context the kit builds with (:func:`~viewatlas.testing.building.component_context`)."""
-    return component_context("inverse_memory", seed=seed)
-
-
-def make_memory(
-    impl_or_factory: MemorySource, options: object = None, *, seed: int = 0
-) -> InverseMemory:
-    """Build an inverse memory the way a run would, for checking it.
-
-    Args:
-        impl_or_factory: a registered implementation, or a bare factory (its ``Options``
-            attribute, if any, gives the default options).
-        options: an options instance, a mapping of option values, or ``None`` for defaults.
-        seed: the seed of the memory's generator.
-
-    Raises:
-        ConformanceError: the factory raised, or built something that is not an inverse
-            memory.
-    """
-    built: InverseMemory = build(
-        impl_or_factory,
-        "inverse_memory",
-        make_context(seed=seed),
-        options,
-        needs="An inverse memory needs train, estimate, reachable, state and load_state.",
+    slot: ClassVar[str] = "inverse_memory"
+    needs: ClassVar[str] = (
+        "An inverse memory needs train, estimate, reachable, state and load_state."
     )
-    return built
+
+    @functools.cached_property
+    def field(self) -> LandmarkField:
+        """The kit's landmark field."""
+        return LandmarkField.random(rng_for(0, "kit", "inverse_memory", "field"))
+
+    @property
+    def training(self) -> list[CommandPair]:
+        """The :data:`TRAINING_PAIRS` pairs the kit trains memories on."""
+        return _fresh(self._training)
+
+    @property
+    def held_out(self) -> list[CommandPair]:
+        """The :data:`HELD_OUT_PAIRS` pairs, not trained on, the kit measures memories on."""
+        return _fresh(self._held_out)
+
+    @property
+    def off_heading(self) -> list[CommandPair]:
+        """:data:`HELD_OUT_PAIRS` held-out pairs whose second pose is turned
+        :data:`OFF_HEADING_DEG` beyond the command: no single command explains them."""
+        return _fresh(self._off_heading)
+
+    @functools.cached_property
+    def _training(self) -> tuple[CommandPair, ...]:
+        return self._exact("training", TRAINING_PAIRS)
+
+    @functools.cached_property
+    def _held_out(self) -> tuple[CommandPair, ...]:
+        return self._exact("held-out", HELD_OUT_PAIRS)
+
+    @functools.cached_property
+    def _off_heading(self) -> tuple[CommandPair, ...]:
+        return self._exact("off-heading", HELD_OUT_PAIRS, OFF_HEADING_DEG)
+
+    def _exact(self, kind: str, count: int, offset: float = 0.0) -> tuple[CommandPair, ...]:
+        rng = rng_for(0, "kit", "inverse_memory", kind)
+        return tuple(exact_pairs(count, rng, field=self.field, heading_offset_deg=offset))
 
 
-def trained_memory(
-    impl_or_factory: MemorySource,
-    options: object = None,
-    *,
-    seed: int = 0,
-    pairs: Sequence[CommandPair] | None = None,
-) -> InverseMemory:
-    """A memory built by :func:`make_memory` and trained on ``pairs`` (the kit's training
-    pairs when ``None``; it gets its own copy of the list).
+def _fresh(pairs: Sequence[CommandPair]) -> list[CommandPair]:
+    return [CommandPair(copy_code(p.before), p.command, copy_code(p.after)) for p in pairs]
 
-    Raises:
-        ConformanceError: it does not build, or ``train`` raised.
-    """
-    memory = make_memory(impl_or_factory, options, seed=seed)
-    pairs = kit_pairs("training") if pairs is None else list(pairs)
+
+def _trained(impl: Checked, kit: MemoryKit, pairs: list[CommandPair] | None = None) -> Any:
+    """A memory built by the kit and trained on ``pairs`` (the kit's training pairs)."""
+    memory = kit.build(impl)
+    pairs = kit.training if pairs is None else pairs
     try:
         memory.train(pairs)
     except Exception as exc:
@@ -325,23 +278,24 @@ def trained_memory(
     return memory
 
 
-def _estimates(memory: InverseMemory, pairs: Sequence[CommandPair]) -> list[Command | None]:
-    out: list[Command | None] = []
-    for i, pair in enumerate(pairs):
-        try:
-            estimate = memory.estimate(pair.before, pair.after)
-        except Exception as exc:
-            raise ConformanceError(
-                f"estimate() on held-out pair {i} raised {type(exc).__name__}: {exc}; return "
-                f"None when the views give no estimate."
-            ) from None
-        if estimate is not None and not isinstance(estimate, Command):
-            raise ConformanceError(
-                f"estimate() on held-out pair {i} returned a {type(estimate).__name__}; return a "
-                f"viewatlas.core.contracts.Command or None."
-            )
-        out.append(estimate)
-    return out
+def _estimate(memory: Any, a: Code, b: Code, what: str) -> Command | None:
+    try:
+        estimate = memory.estimate(a, b)
+    except Exception as exc:
+        raise ConformanceError(
+            f"estimate() on {what} raised {type(exc).__name__}: {exc}; return None when the "
+            f"views give no estimate."
+        ) from None
+    if estimate is not None and not isinstance(estimate, Command):
+        raise ConformanceError(
+            f"estimate() on {what} returned a {type(estimate).__name__}; return a "
+            f"viewatlas.core.contracts.Command or None."
+        )
+    return estimate
+
+
+def _estimates(memory: Any, pairs: Sequence[CommandPair]) -> list[Command | None]:
+    return [_estimate(memory, p.before, p.after, f"held-out pair {i}") for i, p in enumerate(pairs)]
 
 
 def _differs(a: Command | None, b: Command | None, tolerance: float) -> bool:
@@ -356,65 +310,47 @@ def _show(command: Command | None) -> str:
     return f"(turn {command.turn_deg:.6g} deg, move {command.move:.6g})"
 
 
-def _twin(code: Code) -> Code:
-    """An equal code that is another object, with its own arrays (the outline too)."""
-    return Code(
-        code.symbols,
-        code.descriptors.copy(),
-        code.fov,
-        code.max_range,
-        code.compass,
-        None if code.outline is None else code.outline.copy(),
-    )
-
-
 # -- the checks --------------------------------------------------------------------------------
 
 
-def check_memory_builds(impl_or_factory: MemorySource, options: object = None) -> None:
-    """Check that the memory builds from its default options and has every method.
+def check_memory_builds(impl: Checked, kit: MemoryKit) -> None:
+    """Check that the memory builds from the kit's options and has every method.
 
     Raises:
         ConformanceError: the factory raised, or its result lacks a method of the contract.
     """
-    make_memory(impl_or_factory, options)
+    kit.build(impl)
 
 
-def check_memory_deterministic(impl_or_factory: MemorySource, options: object = None) -> None:
+def check_memory_deterministic(impl: Checked, kit: MemoryKit) -> None:
     """Check that training is deterministic for a seed: two memories built with the same seed
     and trained on the same pairs give the same estimates (within 1e-9) on held-out pairs.
 
     Raises:
         ConformanceError: the estimates differ; the message names the first pair that differs.
     """
-    first = _estimates(trained_memory(impl_or_factory, options), kit_pairs("held-out"))
-    second = _estimates(trained_memory(impl_or_factory, options), kit_pairs("held-out"))
+    first = _estimates(_trained(impl, kit), kit.held_out)
+    second = _estimates(_trained(impl, kit), kit.held_out)
     for i, (a, b) in enumerate(zip(first, second, strict=True)):
         if _differs(a, b, 1e-9):
             raise ConformanceError(
-                f"two memories built with seed 0 and trained on the same pairs estimate "
+                f"two memories built with seed {kit.seed} and trained on the same pairs estimate "
                 f"differently on held-out pair {i}: {_show(a)} and {_show(b)}; draw every random "
                 f"number from context.rng and do not depend on global state."
             )
 
 
-def check_memory_zero_command(impl_or_factory: MemorySource, options: object = None) -> None:
+def check_memory_zero_command(impl: Checked, kit: MemoryKit) -> None:
     """Check that the estimate between a code and itself, or an equal copy of it, is the zero
     command (within :data:`ZERO_TOLERANCE`).
 
     Raises:
         ConformanceError: an estimate is ``None`` or not zero.
     """
-    memory = trained_memory(impl_or_factory, options, pairs=kit_pairs("training", 300))
-    for i, pair in enumerate(kit_pairs("held-out", 40)):
-        for what, other in (("itself", pair.before), ("an equal copy", _twin(pair.before))):
-            try:
-                estimate = memory.estimate(pair.before, other)
-            except Exception as exc:
-                raise ConformanceError(
-                    f"estimate() of held-out code {i} against {what} raised "
-                    f"{type(exc).__name__}: {exc}."
-                ) from None
+    memory = _trained(impl, kit, kit.training[:300])
+    for i, pair in enumerate(kit.held_out[:40]):
+        for what, other in (("itself", pair.before), ("an equal copy", copy_code(pair.before))):
+            estimate = _estimate(memory, pair.before, other, f"held-out code {i} against {what}")
             if estimate is None or _differs(estimate, ZERO_COMMAND, ZERO_TOLERANCE):
                 raise ConformanceError(
                     f"the estimate of held-out code {i} ({len(pair.before)} objects) against "
@@ -423,21 +359,19 @@ def check_memory_zero_command(impl_or_factory: MemorySource, options: object = N
                 )
 
 
-def check_memory_held_out_accuracy(impl_or_factory: MemorySource, options: object = None) -> None:
+def check_memory_held_out_accuracy(impl: Checked, kit: MemoryKit) -> None:
     """Check that estimates on held-out exact pairs are close to the executed commands.
 
-    Trained on :data:`TRAINING_PAIRS` exact pairs, the memory must estimate
-    :data:`HELD_OUT_PAIRS` others with an RMS turn error of at most
-    :data:`MAX_RMSE_TURN_DEG` degrees and an RMS move error of at most
-    :data:`MAX_RMSE_MOVE` of the largest move, leaving at most :data:`MAX_NO_ESTIMATE` of them
-    without an estimate.
+    Trained on the kit's training pairs, the memory must estimate its held-out pairs with an
+    RMS turn error of at most :data:`MAX_RMSE_TURN_DEG` degrees and an RMS move error of at
+    most :data:`MAX_RMSE_MOVE` of the largest move, leaving at most :data:`MAX_NO_ESTIMATE` of
+    them without an estimate.
 
     Raises:
         ConformanceError: an error or the share without an estimate is too large.
     """
-    memory = trained_memory(impl_or_factory, options)
-    pairs = kit_pairs("held-out")
-    estimates = _estimates(memory, pairs)
+    pairs = kit.held_out
+    estimates = _estimates(_trained(impl, kit), pairs)
     turn = [e.turn - p.command.turn for e, p in zip(estimates, pairs, strict=True) if e]
     move = [e.move - p.command.move for e, p in zip(estimates, pairs, strict=True) if e]
     missing = 1.0 - len(turn) / len(pairs)
@@ -458,16 +392,16 @@ def check_memory_held_out_accuracy(impl_or_factory: MemorySource, options: objec
         )
 
 
-def check_memory_state_round_trip(impl_or_factory: MemorySource, options: object = None) -> None:
-    """Check that ``state()`` is JSON data and that a fresh memory given it by
-    ``load_state()`` (after ``json.dumps`` and ``json.loads``) estimates the same (within
-    1e-9) and decides reachability the same on held-out pairs.
+def check_memory_state_round_trip(impl: Checked, kit: MemoryKit) -> None:
+    """Check that ``state()`` is JSON data and that a fresh memory (built with another seed)
+    given it by ``load_state()`` (after ``json.dumps`` and ``json.loads``) estimates the same
+    (within 1e-9) and decides reachability the same on held-out pairs.
 
     Raises:
         ConformanceError: the state is not JSON-compatible, loading it raised, or the loaded
             memory answers differently.
     """
-    memory = trained_memory(impl_or_factory, options, pairs=kit_pairs("training", 400))
+    memory = _trained(impl, kit)
     try:
         text = json.dumps(memory.state())
     except (TypeError, ValueError) as exc:
@@ -475,14 +409,14 @@ def check_memory_state_round_trip(impl_or_factory: MemorySource, options: object
             f"state() is not JSON-compatible ({exc}); return only dicts, lists, str, int, "
             f"float, bool and None (numpy arrays: .tolist())."
         ) from None
-    loaded = make_memory(impl_or_factory, options, seed=1)
+    loaded = kit.build(impl, seed=kit.seed + 1)
     try:
         loaded.load_state(json.loads(text))
     except Exception as exc:
         raise ConformanceError(
             f"load_state() of what state() returned raised {type(exc).__name__}: {exc}."
         ) from None
-    pairs = kit_pairs("held-out", 60)
+    pairs = kit.held_out[:60]
     for i, (a, b) in enumerate(
         zip(_estimates(memory, pairs), _estimates(loaded, pairs), strict=True)
     ):
@@ -503,7 +437,7 @@ def check_memory_state_round_trip(impl_or_factory: MemorySource, options: object
             )
 
 
-def check_memory_does_not_mutate(impl_or_factory: MemorySource, options: object = None) -> None:
+def check_memory_does_not_mutate(impl: Checked, kit: MemoryKit) -> None:
     """Check that training, estimating and the test on reachability change neither the list
     of pairs nor any code or command in it.
 
@@ -511,10 +445,10 @@ def check_memory_does_not_mutate(impl_or_factory: MemorySource, options: object 
         ConformanceError: the list was reordered or changed, or a code's symbols or
             descriptors changed.
     """
-    pairs = exact_pairs(200, rng_for(0, "kit", "inverse_memory", "mutation"), field=kit_field())
-    snapshot = [(p, copy.deepcopy((p.before, p.command, p.after))) for p in pairs]
+    pairs = kit.training[:200]
+    kept = kit.training[:200]  # equal copies, to compare with
     given = list(pairs)
-    memory = make_memory(impl_or_factory, options)
+    memory = kit.build(impl)
     try:
         memory.train(given)
     except Exception as exc:
@@ -527,18 +461,18 @@ def check_memory_does_not_mutate(impl_or_factory: MemorySource, options: object 
     for pair in pairs[:40]:
         memory.estimate(pair.before, pair.after)
         memory.reachable(pair.before, pair.after)
-    for i, (pair, (before, command, after)) in enumerate(snapshot):
-        for what, now, then in (("before", pair.before, before), ("after", pair.after, after)):
-            if not now.equals(then):
+    for i, (pair, then) in enumerate(zip(pairs, kept, strict=True)):
+        for what in ("before", "after"):
+            if not getattr(pair, what).equals(getattr(then, what)):
                 raise ConformanceError(
                     f"pair {i}'s code {what} changed while the memory trained, estimated or "
                     f"tested reachability; a memory must not change what it is given."
                 )
-        if pair.command != command:
+        if pair.command != then.command:
             raise ConformanceError(f"pair {i}'s command changed while the memory trained.")
 
 
-def check_memory_reachability(impl_or_factory: MemorySource, options: object = None) -> None:
+def check_memory_reachability(impl: Checked, kit: MemoryKit) -> None:
     """Check the test on reachability (TR): a code is reachable from itself with the zero
     command; ``reachable()`` returns a :class:`~viewatlas.core.contracts.Reachability` whose
     positive answers carry a command; it accepts at least :data:`MIN_ACCEPTED` of held-out
@@ -548,7 +482,7 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
     Raises:
         ConformanceError: one of these does not hold; the message says which.
     """
-    memory = trained_memory(impl_or_factory, options)
+    memory = _trained(impl, kit)
 
     def answer(a: Code, b: Code, what: str) -> Reachability:
         try:
@@ -569,7 +503,7 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
             )
         return result
 
-    held = kit_pairs("held-out")
+    held = kit.held_out
     for i, pair in enumerate(held[:20]):
         itself = answer(pair.before, pair.before, f"held-out code {i} against itself")
         if not itself.reachable or _differs(itself.command, ZERO_COMMAND, ZERO_TOLERANCE):
@@ -585,7 +519,7 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
             f"one-command pairs (at least {MIN_ACCEPTED:.0%}); each was made by one command "
             f"within the limits."
         )
-    off = kit_pairs("off-heading")
+    off = kit.off_heading
     wrong = np.mean([answer(p.before, p.after, "an off-heading pair").reachable for p in off])
     if wrong > MAX_ACCEPTED_OFF_HEADING:
         raise ConformanceError(
@@ -595,26 +529,22 @@ def check_memory_reachability(impl_or_factory: MemorySource, options: object = N
         )
 
 
-# -- the catalogue ---------------------------------------------------------------------------
+# -- the catalogue -----------------------------------------------------------------------------
 
+KIT = MemoryKit
+"""The kit the ``inverse_memory`` checks take."""
 
-def _check(
-    check: Callable[[MemorySource], None], *, gate: bool = False, kind: CheckKind = "contract"
-) -> SlotCheck:
-    def run(impl: Implementation, world: object) -> None:
-        check(impl)
-
-    return SlotCheck("inverse_memory", check.__name__, run, gate=gate, kind=kind)
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _check(check_memory_builds, gate=True),
-    _check(check_memory_deterministic),
-    _check(check_memory_zero_command),
-    _check(check_memory_held_out_accuracy, kind="quality"),
-    _check(check_memory_state_round_trip),
-    _check(check_memory_does_not_mutate),
-    _check(check_memory_reachability),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("inverse_memory", check, **how)
+    for check, how in (
+        (check_memory_builds, {"gate": True}),
+        (check_memory_deterministic, {}),
+        (check_memory_zero_command, {}),
+        (check_memory_held_out_accuracy, {"kind": "quality"}),
+        (check_memory_state_round_trip, {}),
+        (check_memory_does_not_mutate, {}),
+        (check_memory_reachability, {}),
+    )
 )
 """The checks of the ``inverse_memory`` slot, in the order they run."""
 
@@ -622,7 +552,7 @@ CHECKS: tuple[SlotCheck, ...] = (
 __all__ = [
     "CHECKS",
     "HELD_OUT_PAIRS",
-    "KIT_LIMITS",
+    "KIT",
     "LANDMARKS",
     "MAX_ACCEPTED_OFF_HEADING",
     "MAX_NO_ESTIMATE",
@@ -635,7 +565,7 @@ __all__ = [
     "WORKSPACE",
     "ZERO_TOLERANCE",
     "LandmarkField",
-    "MemorySource",
+    "MemoryKit",
     "check_memory_builds",
     "check_memory_deterministic",
     "check_memory_does_not_mutate",
@@ -644,11 +574,5 @@ __all__ = [
     "check_memory_state_round_trip",
     "check_memory_zero_command",
     "exact_pairs",
-    "execute",
-    "kit_field",
-    "kit_pairs",
-    "make_context",
-    "make_memory",
-    "trained_memory",
     "wall_points",
 ]

@@ -27,6 +27,7 @@ from viewatlas.testing.report import run_planned as _run_planned
 
 if TYPE_CHECKING:
     from viewatlas.host import PluginHost
+    from viewatlas.testing.kit import Kit
     from viewatlas.world.world import World
 
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -47,6 +48,7 @@ class PluginCheck:
     planned: PlannedCheck
     target: PluginTarget
     world: World | None = None
+    kits: Mapping[str, Kit] | None = None
 
     @property
     def name(self) -> str:
@@ -59,7 +61,7 @@ class PluginCheck:
         Raises:
             ConformanceError: the plugin fails it.
         """
-        _run_planned(self.planned, self.target, self.world)
+        _run_planned(self.planned, self.target, self.world, self.kits)
 
     def __repr__(self) -> str:
         return f"PluginCheck({self.planned.id})"
@@ -71,6 +73,7 @@ def parametrize_with_checks(
     expected_failures: ExpectedFailures | None = None,
     host: PluginHost | None = None,
     world: World | None = None,
+    kits: Mapping[str, Kit] | None = None,
 ) -> Callable[[_F], _F]:
     """A pytest decorator parametrizing ``test(plugin, check)`` over every check of each plugin.
 
@@ -80,7 +83,8 @@ def parametrize_with_checks(
             giving one); each becomes a strict ``xfail`` mark with the reason.
         host: where names are looked up; a fresh :class:`~viewatlas.host.PluginHost` when
             ``None``.
-        world: the world sensors are checked in; the paper world when ``None``.
+        world: the world the kit's samples are made in; the paper world when ``None``.
+        kits: kits of your own for some slots, by slot name (as :func:`check_plugin` takes).
 
     Returns:
         ``pytest.mark.parametrize("plugin, check", ...)`` with ids like
@@ -111,7 +115,7 @@ def parametrize_with_checks(
                 marks.append(pytest.mark.xfail(reason=reason, raises=ConformanceError, strict=True))
             params.append(
                 pytest.param(
-                    plugin, PluginCheck(planned, target, world), id=planned.id, marks=marks
+                    plugin, PluginCheck(planned, target, world, kits), id=planned.id, marks=marks
                 )
             )
     decorator: Callable[[_F], _F] = pytest.mark.parametrize("plugin, check", params)

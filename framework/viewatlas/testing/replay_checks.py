@@ -9,35 +9,33 @@ no-return readings, a reference pose per scan) and returns its path; with ``malf
 the log is that one with exactly one record (a line, a message) made malformed in the
 middle, so that skipping it gives one scan fewer.
 
-Checks of one built source take ``(source)``: build it on any log with :func:`make_replay`.
-Checks that build sources themselves take ``(impl_or_factory, options=None)`` and write the
-samples they read into a temporary directory. Only :func:`check_replay_missing_file` needs
-no sample: it applies to every replay source.
+Every check is ``check_replay_*(impl, kit)`` with a :class:`ReplayKit`: it has the source
+write its samples into a temporary directory of its own (removed when the check ends) and
+builds sources on them; it raises :class:`ConformanceError` with a message that says what to
+fix. Only :func:`check_replay_missing_file` needs no sample: it applies to every replay source.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from viewatlas.core.contracts import View
 from viewatlas.core.errors import PluginError, UserError
-from viewatlas.core.registry import Implementation
 from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import UNSET, Checked, Kit
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, ReplaySource, Scan
-from viewatlas.world.world import World
-
-ReplaySourceLike = Implementation | Callable[..., Any]
-"""A registered replay implementation, or a bare factory ``factory(options, context)``."""
 
 SAMPLE = "sample"
 """The capability of a source that can write a sample log of its format (``write_sample``)."""
@@ -49,100 +47,110 @@ MISSING_NAME = "viewatlas-kit-no-such-log"
 """The name of the path that does not exist, given to :func:`check_replay_missing_file`."""
 
 
-# -- samples and sources ---------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ReplayKit(Kit):
+    """Builds replay sources on a log, and has them write their sample logs.
+
+    Attributes:
+        log: the log :meth:`build` builds on (the checks build on the samples they write,
+            with :meth:`on`).
+        skip_bad: build sources that skip malformed records instead of stopping.
+    """
+
+    slot: ClassVar[str] = "replay"
+    needs: ClassVar[str] = "A replay source needs the property skipped and scans()."
+
+    log: Path | None = None
+    skip_bad: bool = False
+
+    def context(self, seed: int) -> ReplayContext:
+        """``ReplayContext(log, skip_bad)`` (a replay source gets no generator); a
+        ``ValueError`` when the kit has no :attr:`log`."""
+        if self.log is None:
+            raise ValueError(
+                "a replay kit builds on a log: give ReplayKit(log=...), or kit.on(log)"
+            )
+        return ReplayContext(Path(self.log), self.skip_bad)
+
+    def on(self, log: Path, *, skip_bad: bool = False) -> ReplayKit:
+        """This kit, building on ``log`` (with ``skip_bad``)."""
+        return dataclasses.replace(self, log=Path(log), skip_bad=skip_bad)
+
+    def unchecked(self, impl: Checked, options: object = UNSET) -> Any:
+        """What the factory gives on :meth:`context`, unchecked: what it raises passes."""
+        src = source(impl, self.slot)
+        opts = kit_options(src.options, self.options if options is UNSET else options, src.where)
+        return src.factory(opts, self.context(self.seed))
+
+    def build(
+        self, impl: Checked, *, seed: int | None = None, options: object = UNSET
+    ) -> ReplaySource:
+        """Build a replay source on :attr:`log` the way ``viewatlas replay`` would; a
+        :class:`ConformanceError` when the factory raised or built no replay source."""
+        where, context = source(impl, self.slot).where, self.context(self.seed)
+        try:
+            built = self.unchecked(impl, options)
+        except ConformanceError:
+            raise
+        except Exception as exc:
+            raise ConformanceError(
+                f"{where} does not build on {context.path}: factory(options, context) raised "
+                f"{_reason(exc)}; it must build from its default options and a ReplayContext."
+            ) from None
+        try:
+            check_contract(self.slot, where, built)
+        except PluginError as exc:
+            raise ConformanceError(f"{exc} {self.needs}") from None
+        result: ReplaySource = built
+        return result
+
+    @contextmanager
+    def scratch(self) -> Iterator[Path]:
+        """A temporary directory for one check's samples, removed when it ends."""
+        with tempfile.TemporaryDirectory(prefix="viewatlas-replay-kit-") as directory:
+            yield Path(directory)
+
+    def sample(self, impl: Checked, directory: Path, *, malformed: bool = False) -> Path:
+        """Have the source's ``write_sample`` write its sample log (the one with a malformed
+        record when ``malformed``) into the existing ``directory``; give the log's path.
+
+        Raises:
+            ConformanceError: there is no ``write_sample``, it raised, or it returned something
+                other than the path of a file or directory it wrote.
+        """
+        src = source(impl, self.slot)
+        writer = getattr(src.factory, "write_sample", None)
+        what = "write_sample(directory" + (", malformed=True)" if malformed else ")")
+        if not callable(writer):
+            raise ConformanceError(
+                f"{src.where} declares capability 'sample' but its factory has no write_sample; "
+                f"add a static method write_sample(directory, *, malformed=False) -> Path that "
+                f"writes a small log of its format, or do not declare 'sample'."
+            )
+        try:
+            path = writer(Path(directory), malformed=malformed)
+        except Exception as exc:
+            raise ConformanceError(
+                f"{src.where}: {what} raised {_reason(exc)}; it must write a small log "
+                f"of its format into the directory it is given."
+            ) from None
+        if not isinstance(path, Path) or not path.exists():
+            raise ConformanceError(
+                f"{src.where}: {what} returned {path!r}; return the pathlib.Path of the log it "
+                f"wrote."
+            )
+        return path
 
 
 @contextmanager
-def _scratch() -> Iterator[Path]:
-    with tempfile.TemporaryDirectory(prefix="viewatlas-replay-kit-") as directory:
-        yield Path(directory)
+def _on_sample(impl: Checked, kit: ReplayKit) -> Iterator[ReplaySource]:
+    """A source built on its own valid sample, written for this check only."""
+    with kit.scratch() as directory:
+        yield kit.on(kit.sample(impl, directory)).build(impl)
 
 
-def write_sample(
-    impl_or_factory: ReplaySourceLike, directory: Path, *, malformed: bool = False
-) -> Path:
-    """Have the source write its sample log into ``directory``; return the log's path.
-
-    Args:
-        impl_or_factory: a registered implementation, or a bare factory, whose factory has
-            ``write_sample(directory, *, malformed=False)``.
-        directory: an existing directory to write in.
-        malformed: ask for the sample with exactly one malformed record.
-
-    Raises:
-        ConformanceError: there is no ``write_sample``, it raised, or it returned something
-            other than the path of a file or directory it wrote.
-    """
-    src = source(impl_or_factory, "replay")
-    writer = getattr(src.factory, "write_sample", None)
-    what = "write_sample(directory" + (", malformed=True)" if malformed else ")")
-    if not callable(writer):
-        raise ConformanceError(
-            f"{src.where} declares capability 'sample' but its factory has no write_sample; add "
-            f"a static method write_sample(directory, *, malformed=False) -> Path that writes a "
-            f"small log of its format, or do not declare 'sample'."
-        )
-    try:
-        path = writer(Path(directory), malformed=malformed)
-    except Exception as exc:
-        raise ConformanceError(
-            f"{src.where}: {what} raised {_reason(exc)}; it must write a small log "
-            f"of its format into the directory it is given."
-        ) from None
-    if not isinstance(path, Path) or not path.exists():
-        raise ConformanceError(
-            f"{src.where}: {what} returned {path!r}; return the pathlib.Path of the log it wrote."
-        )
-    return path
-
-
-def make_replay(
-    impl_or_factory: ReplaySourceLike,
-    path: Path,
-    options: object = None,
-    *,
-    skip_bad: bool = False,
-) -> ReplaySource:
-    """Build a replay source on the log at ``path`` the way ``viewatlas replay`` would.
-
-    Args:
-        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
-            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives
-            the default options).
-        path: the log; the factory gets ``ReplayContext(path, skip_bad)``.
-        options: an options instance, a mapping of option values (checked like a config
-            table), or ``None`` for the defaults.
-        skip_bad: skip malformed records instead of stopping.
-
-    Raises:
-        ConformanceError: the factory raised, or built something that is not a replay source.
-    """
-    src = source(impl_or_factory, "replay")
-    opts = kit_options(src.options, options, src.where)
-    try:
-        built = src.factory(opts, ReplayContext(Path(path), skip_bad))
-    except Exception as exc:
-        raise ConformanceError(
-            f"{src.where} does not build on {path}: factory(options, context) raised "
-            f"{_reason(exc)}; it must build from its default options and a "
-            f"ReplayContext."
-        ) from None
-    try:
-        check_contract("replay", src.where, built)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} A replay source needs the property skipped and scans()."
-        ) from None
-    result: ReplaySource = built
-    return result
-
-
-def read_scans(replay: ReplaySource, what: str = "the log") -> list[Scan]:
-    """Every scan ``replay`` gives, read to the end.
-
-    Raises:
-        ConformanceError: reading raised, or gave something other than :class:`Scan` records.
-    """
+def _read(replay: ReplaySource, what: str = "the log") -> list[Scan]:
+    """Every scan ``replay`` gives, read to the end, checked to be :class:`Scan` records."""
     try:
         scans = list(replay.scans())
     except Exception as exc:
@@ -189,11 +197,16 @@ def _names(message: str, path: Path) -> bool:
     return str(path) in message or str(path.resolve()) in message
 
 
-# -- checks of one built source ----------------------------------------------------------------
+def _finite(value: object) -> bool:
+    """A finite int or float (not a bool)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def check_replay_scans(replay: ReplaySource) -> None:
-    """Check every scan the source gives.
+# -- the checks ----------------------------------------------------------------------------------
+
+
+def check_replay_scans(impl: Checked, kit: ReplayKit) -> None:
+    """Check every scan the source gives of its sample.
 
     Scans come with ``index`` 0, 1, ... in order and a non-empty ``where``. Each view has
     float64 ranges and bearings of one beam count for the whole log, strictly increasing
@@ -201,12 +214,9 @@ def check_replay_scans(replay: ReplaySource) -> None:
     or beyond ``max_range`` (no returns are ``inf``, and ``no_return`` is ``"inf"``), and a
     compass that is ``None`` or finite. ``odometry`` is a tuple of three finite floats,
     ``(0.0, 0.0, 0.0)`` for the first scan; ``reference`` is a ``Pose`` or ``None``; the time
-    stamp is a finite number.
-
-    Raises:
-        ConformanceError: a scan breaks one of these; the message names it and what to fix.
-    """
-    scans = read_scans(replay)
+    stamp is a finite number."""
+    with _on_sample(impl, kit) as replay:
+        scans = _read(replay)
     if not scans:
         raise ConformanceError("scans() gave no scan of the log; a replay source reads them all.")
     beams: int | None = None
@@ -229,15 +239,10 @@ def check_replay_scans(replay: ReplaySource) -> None:
                 f"{label} has a reference of type {type(scan.reference).__name__}; give a "
                 f"viewatlas.world.pose.Pose, or None when the log has no reference pose."
             )
-        stamp = scan.timestamp
-        if (
-            not isinstance(stamp, int | float)
-            or isinstance(stamp, bool)
-            or not math.isfinite(stamp)
-        ):
+        if not _finite(scan.timestamp):
             raise ConformanceError(
-                f"{label} has timestamp {stamp!r}; give the scan's time stamp in seconds, a "
-                f"finite float."
+                f"{label} has timestamp {scan.timestamp!r}; give the scan's time stamp in "
+                f"seconds, a finite float."
             )
 
 
@@ -295,28 +300,16 @@ def _check_view(view: object, label: str, beams: int | None) -> int:
             f"{label}: the view's no_return is {view.no_return!r}; a replayed view gives its no "
             f"returns as inf, so say no_return='inf'."
         )
-    compass = view.compass
-    if compass is not None and (
-        not isinstance(compass, int | float)
-        or isinstance(compass, bool)
-        or not math.isfinite(compass)
-    ):
+    if view.compass is not None and not _finite(view.compass):
         raise ConformanceError(
-            f"{label}: the view's compass is {compass!r}; give None (the logs have no compass) "
-            f"or a finite heading reading in radians."
+            f"{label}: the view's compass is {view.compass!r}; give None (the logs have no "
+            f"compass) or a finite heading reading in radians."
         )
     return int(ranges.size)
 
 
 def _check_odometry(odometry: object, label: str, *, first: bool) -> None:
-    if (
-        not isinstance(odometry, tuple)
-        or len(odometry) != 3
-        or not all(
-            isinstance(v, float | int) and not isinstance(v, bool) and math.isfinite(v)
-            for v in odometry
-        )
-    ):
+    if not isinstance(odometry, tuple) or len(odometry) != 3 or not all(map(_finite, odometry)):
         raise ConformanceError(
             f"{label} has odometry {odometry!r}; give the increment since the previous scan as "
             f"a tuple of three finite floats (dx, dy, dtheta)."
@@ -328,31 +321,17 @@ def _check_odometry(odometry: object, label: str, *, first: bool) -> None:
         )
 
 
-def _same_view(a: View, b: View) -> bool:
-    # NaN is check_replay_scans's to report: here it compares equal to itself.
-    return (
-        a.max_range == b.max_range
-        and a.no_return == b.no_return
-        and a.compass == b.compass
-        and np.array_equal(a.bearings, b.bearings, equal_nan=True)
-        and np.array_equal(a.ranges, b.ranges, equal_nan=True)
-    )
-
-
-def check_replay_repeatable(replay: ReplaySource) -> None:
-    """Check that reading the log twice gives the same scans and the same ``skipped``.
+def check_replay_repeatable(impl: Checked, kit: ReplayKit) -> None:
+    """Check that reading its sample twice gives the same scans and the same ``skipped``.
 
     ``scans()`` must start again from the start of the log each time it is called: the two
     reads must give as many scans, with equal views (as :meth:`View.equals`), odometry,
-    reference poses, time stamps and places in the file.
-
-    Raises:
-        ConformanceError: the second read differs from the first.
-    """
-    first = read_scans(replay, "the log a first time")
-    skipped = _skipped(replay, "after a first read")
-    second = read_scans(replay, "the log a second time")
-    again = _skipped(replay, "after a second read")
+    reference poses, time stamps and places in the file."""
+    with _on_sample(impl, kit) as replay:
+        first = _read(replay, "the log a first time")
+        skipped = _skipped(replay, "after a first read")
+        second = _read(replay, "the log a second time")
+        again = _skipped(replay, "after a second read")
     if len(first) != len(second):
         raise ConformanceError(
             f"a first read gave {len(first)} scans and a second {len(second)}; every call of "
@@ -360,7 +339,7 @@ def check_replay_repeatable(replay: ReplaySource) -> None:
         )
     for k, (a, b) in enumerate(zip(first, second, strict=True)):
         same = (
-            _same_view(a.view, b.view)
+            a.view.equals(b.view, nan_equal=True)
             and a.odometry == b.odometry
             and a.reference == b.reference
             and a.timestamp == b.timestamp
@@ -379,26 +358,18 @@ def check_replay_repeatable(replay: ReplaySource) -> None:
         )
 
 
-# -- checks that build sources -----------------------------------------------------------------
-
-
-def check_replay_contract(impl_or_factory: ReplaySourceLike, options: object = None) -> None:
+def check_replay_contract(impl: Checked, kit: ReplayKit) -> None:
     """Check that the source builds on its own sample and honours the ReplaySource protocol.
 
     Built on ``write_sample``'s log (``ReplayContext(path)``), it must have ``skipped`` and
     ``scans()`` (:func:`viewatlas.host.check_contract`), ``skipped`` must be an int (0 before
     and after reading a valid log), and the sample must give at least
-    :data:`MIN_SAMPLE_SCANS` scans.
-
-    Raises:
-        ConformanceError: it does not build, misses a member, ``skipped`` is not an int, or
-            the sample gives too few scans.
-    """
-    with _scratch() as directory:
-        path = write_sample(impl_or_factory, directory)
-        replay = make_replay(impl_or_factory, path, options)
+    :data:`MIN_SAMPLE_SCANS` scans."""
+    with kit.scratch() as directory:
+        path = kit.sample(impl, directory)
+        replay = kit.on(path).build(impl)
         before = _skipped(replay, "before reading")
-        scans = read_scans(replay, f"its own sample {path.name}")
+        scans = _read(replay, f"its own sample {path.name}")
         after = _skipped(replay, "after reading its valid sample")
     if before != 0 or after != 0:
         raise ConformanceError(
@@ -412,25 +383,19 @@ def check_replay_contract(impl_or_factory: ReplaySourceLike, options: object = N
         )
 
 
-def check_replay_missing_file(impl_or_factory: ReplaySourceLike, options: object = None) -> None:
+def check_replay_missing_file(impl: Checked, kit: ReplayKit) -> None:
     """Check that a log that does not exist is a :class:`~viewatlas.core.errors.UserError`.
 
     Building the source on a path that does not exist, or reading its scans, must raise a
     ``UserError`` (such as :class:`~viewatlas.core.errors.LogError`) whose message names the path,
     so that ``viewatlas replay`` ends with one sentence instead of a traceback; no other
-    exception, and no scans.
-
-    Raises:
-        ConformanceError: nothing was raised, another exception was, or the message does not
-            name the path.
-    """
-    src = source(impl_or_factory, "replay")
-    opts = kit_options(src.options, options, src.where)
-    with _scratch() as directory:
+    exception, and no scans."""
+    src = source(impl, kit.slot)
+    with kit.scratch() as directory:
         path = directory / MISSING_NAME
         stage = "building"
         try:
-            built = src.factory(opts, ReplayContext(path))
+            built = kit.on(path).unchecked(impl)
             stage = "reading"
             count = len(list(built.scans()))
         except UserError as exc:
@@ -453,25 +418,17 @@ def check_replay_missing_file(impl_or_factory: ReplaySourceLike, options: object
     )
 
 
-def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = None) -> None:
+def check_replay_malformed(impl: Checked, kit: ReplayKit) -> None:
     """Check how the source meets the malformed record of its malformed sample.
 
     Without ``skip_bad``, reading it must raise a :class:`~viewatlas.core.errors.UserError` whose
     message names the file. With ``skip_bad``, it must give one scan fewer than the valid
-    sample and count ``skipped == 1``.
-
-    Raises:
-        ConformanceError: the malformed record is read without an error, raises another
-            exception or a message without the file, or is not skipped and counted once.
-    """
-    src = source(impl_or_factory, "replay")
-    with _scratch() as directory:
-        valid = read_scans(
-            make_replay(impl_or_factory, write_sample(impl_or_factory, directory), options),
-            "its own valid sample",
-        )
-        path = write_sample(impl_or_factory, directory, malformed=True)
-        strict = make_replay(impl_or_factory, path, options)
+    sample and count ``skipped == 1``."""
+    src = source(impl, kit.slot)
+    with kit.scratch() as directory:
+        valid = _read(kit.on(kit.sample(impl, directory)).build(impl), "its own valid sample")
+        path = kit.sample(impl, directory, malformed=True)
+        strict = kit.on(path).build(impl)
         try:
             count = len(list(strict.scans()))
         except UserError as exc:
@@ -494,7 +451,7 @@ def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = 
                 f"(LogError) naming the file (or write_sample(malformed=True) wrote no "
                 f"malformed record)."
             )
-        lenient = make_replay(impl_or_factory, path, options, skip_bad=True)
+        lenient = kit.on(path, skip_bad=True).build(impl)
         try:
             kept = list(lenient.scans())
         except Exception as exc:
@@ -512,50 +469,34 @@ def check_replay_malformed(impl_or_factory: ReplaySourceLike, options: object = 
         )
 
 
-# -- the catalogue -----------------------------------------------------------------------------
+# -- the catalogue ---------------------------------------------------------------------------------
 
-_OneSourceCheck = Callable[[ReplaySource], None]
+KIT = ReplayKit
+"""The kit the ``replay`` checks take."""
 
-
-def _on_sample(check: _OneSourceCheck) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        with _scratch() as directory:
-            check(make_replay(impl, write_sample(impl, directory)))
-
-    return SlotCheck("replay", check.__name__, run, requires=frozenset({SAMPLE}))
-
-
-def _building(
-    check: Callable[[ReplaySourceLike], None], *, requires: tuple[str, ...] = (), gate: bool = False
-) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(impl)
-
-    return SlotCheck("replay", check.__name__, run, requires=frozenset(requires), gate=gate)
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _building(check_replay_contract, requires=(SAMPLE,), gate=True),
-    _on_sample(check_replay_scans),
-    _on_sample(check_replay_repeatable),
-    _building(check_replay_missing_file),
-    _building(check_replay_malformed, requires=(SAMPLE,)),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("replay", check, **how)
+    for check, how in (
+        (check_replay_contract, {"requires": (SAMPLE,), "gate": True}),
+        (check_replay_scans, {"requires": (SAMPLE,)}),
+        (check_replay_repeatable, {"requires": (SAMPLE,)}),
+        (check_replay_missing_file, {}),
+        (check_replay_malformed, {"requires": (SAMPLE,)}),
+    )
 )
 """The checks of the ``replay`` slot, in the order they run."""
 
 
 __all__ = [
     "CHECKS",
+    "KIT",
     "MIN_SAMPLE_SCANS",
     "MISSING_NAME",
     "SAMPLE",
-    "ReplaySourceLike",
+    "ReplayKit",
     "check_replay_contract",
     "check_replay_malformed",
     "check_replay_missing_file",
     "check_replay_repeatable",
     "check_replay_scans",
-    "make_replay",
-    "read_scans",
-    "write_sample",
 ]

@@ -8,7 +8,8 @@ skipped, with the reason.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import functools
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, TextIO
 
@@ -24,6 +25,7 @@ from viewatlas.testing.checks import (
     registered_implementations,
     slot_checks,
 )
+from viewatlas.testing.kit import Kit, slot_kit
 
 if TYPE_CHECKING:
     from viewatlas.host import PluginHost
@@ -241,8 +243,14 @@ def plan_checks(target: PluginTarget) -> list[PlannedCheck]:
     return planned
 
 
-def run_planned(planned: PlannedCheck, target: PluginTarget, world: World | None = None) -> None:
-    """Run one planned check on ``target``.
+def run_planned(
+    planned: PlannedCheck,
+    target: PluginTarget,
+    world: World | None = None,
+    kits: Mapping[str, Kit] | None = None,
+) -> None:
+    """Run one planned check on ``target``, with the slot's kit from ``kits`` or else the
+    shared kit of ``world`` (:func:`shared_kit`).
 
     Raises:
         ConformanceError: the check failed.
@@ -253,11 +261,23 @@ def run_planned(planned: PlannedCheck, target: PluginTarget, world: World | None
     assert planned.slot_check is not None
     slot, _, name = planned.subject.partition(":")
     impl = registered_implementations(target.plugin)[slot].get(name)
-    planned.slot_check.run(impl, world)
+    kit = (kits or {}).get(slot) or shared_kit(slot, world)
+    planned.slot_check.run(impl, kit)
+
+
+@functools.lru_cache(maxsize=16)
+def shared_kit(slot: str, world: World | None = None) -> Kit:
+    """The kit of ``slot`` in ``world`` that every run of the kit shares, so that its
+    samples are made once (a kit's samples are never changed by the checks)."""
+    return slot_kit(slot, world=world)
 
 
 def check_plugin(
-    obj_or_name: object, *, host: PluginHost | None = None, world: World | None = None
+    obj_or_name: object,
+    *,
+    host: PluginHost | None = None,
+    world: World | None = None,
+    kits: Mapping[str, Kit] | None = None,
 ) -> CheckReport:
     """Run every check for the slots a plugin fills and report each one.
 
@@ -267,7 +287,10 @@ def check_plugin(
             module is checked.
         host: where to look names up; a fresh :class:`~viewatlas.host.PluginHost` when
             ``None``.
-        world: the world sensors are checked in; the paper world when ``None``.
+        world: the world the kit's samples are made in; the paper world when ``None``.
+        kits: kits of your own for some slots, by slot name, for example
+            ``{"heavy_change": HeavyChangeKit(encoder="my-encoder")}`` to check a heavy-change
+            test on the codes of the encoder it is meant for.
 
     Returns:
         A report listing each check as passed, failed (with the message) or skipped (with
@@ -288,7 +311,7 @@ def check_plugin(
             )
             continue
         try:
-            run_planned(planned, target, world)
+            run_planned(planned, target, world, kits)
         except ConformanceError as exc:
             report.results.append(
                 CheckResult(planned.subject, planned.name, "failed", str(exc), planned.kind)

@@ -4,188 +4,73 @@ A sensor must give float64 ranges of a fixed shape, strictly increasing bearings
 field of view, no NaN, no-return beams as its :class:`~viewatlas.world.protocols.SensorInfo`
 declares, the same views for the same seed, and must not change what it is given.
 
-Checks of one built sensor take ``(sensor, poses=None)``; checks that need to build sensors
-themselves take ``(impl_or_factory, options=None, *, world=None)``. Both default to the paper
-world and a few fixed collision-free poses of it (:func:`sensor_poses`). Build a sensor for
-your own checks with :func:`make_sensor`.
+Every check is ``check_sensor_*(impl, kit)`` with a :class:`SensorKit`: it builds the sensor
+in the kit's world (with a seeded virtual compass unless the kit says otherwise), and gives the
+poses it is checked at: a few fixed collision-free poses of the world
+(:func:`~viewatlas.testing.samples.sensor_poses`). A check raises
+:class:`~viewatlas.testing.checks.ConformanceError` with what to fix.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
-import weakref
-from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, get_args
+from dataclasses import dataclass
+from typing import Any, ClassVar, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import NoReturn, View, ViewBatch
-from viewatlas.core.errors import PluginError
-from viewatlas.core.geometry import polygon_contains
-from viewatlas.core.registry import Implementation
 from viewatlas.core.seeding import rng_for
-from viewatlas.host import check_contract
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, SlotCheck
+from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.samples import sensor_poses, world_scene
 from viewatlas.world.compass import Compass
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import Sensor, SensorContext, SensorInfo
 from viewatlas.world.world import World
 
-if TYPE_CHECKING:  # the scene loads open3d: only the checks that cast rays build one
-    from viewatlas.world.scene import WorldScene
-
-SensorSource = Implementation | Callable[..., Any]
-"""A registered sensor implementation, or a bare factory ``factory(options, context)``."""
-
 COMPASS_NOISE_DEG = 2.0
 """The noise of the virtual compass the kit gives sensors (degrees)."""
-
 BATCH_TOLERANCE = 1e-9
 """How far a batch view may differ from the single view at the same pose."""
-
 MISS_MARGIN = 1.05
 """A beam whose true distance exceeds ``MISS_MARGIN * max_range`` must be a no-return."""
 
 
-# -- worlds, scenes, poses -------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class SensorKit(Kit):
+    """Builds sensors in the kit's world, and the poses they are checked at.
 
-
-@functools.cache
-def paper_world() -> World:
-    """The embedded paper world, the kit's default (loaded once)."""
-    from viewatlas.world.world import load_world
-
-    world: World = load_world("paper")
-    return world
-
-
-_SCENES: weakref.WeakKeyDictionary[World, WorldScene] = weakref.WeakKeyDictionary()
-
-
-def world_scene(world: World) -> WorldScene:
-    """The ray-casting scene of ``world``, built once per world and shared."""
-    from viewatlas.world.scene import WorldScene
-
-    scene = _SCENES.get(world)
-    if scene is None:
-        scene = _SCENES[world] = WorldScene(world)
-    return scene
-
-
-_POSES: weakref.WeakKeyDictionary[World, NDArray[np.float64]] = weakref.WeakKeyDictionary()
-
-_HEADINGS = (0.4, 2.3, -1.9, 4.0, -3.6, 1.1, 5.5, -0.7)
-# Some headings lie outside [-pi, pi): a sensor that wraps them in place changes its input.
-
-
-def sensor_poses(world: World | None = None, count: int = 6) -> NDArray[np.float64]:
-    """A few fixed collision-free poses of ``world`` spread over it, rows ``[x, y, heading]``.
-
-    The first is the robot's start pose. The others are chosen deterministically: among the
-    points of a grid that lie outside every obstacle with a clearance of at least twice the
-    robot's radius, each next one is the farthest from those already chosen. Some headings lie
-    outside ``[-pi, pi)`` on purpose. Every call returns a fresh writeable array.
-
-    Args:
-        world: the world; the paper world when ``None``.
-        count: how many poses (at most 1 + the number of free grid points).
+    Attributes:
+        compass: whether the sensors get a virtual compass (noise :data:`COMPASS_NOISE_DEG`,
+            seeded with the sensor).
     """
-    world = paper_world() if world is None else world
-    cached = _POSES.get(world)
-    if cached is None or cached.shape[0] < count:
-        cached = _POSES[world] = _spread_poses(world, max(count, len(_HEADINGS)))
-    return np.array(cached[:count], dtype=np.float64)
 
+    slot: ClassVar[str] = "sensor"
+    needs: ClassVar[str] = "A sensor needs info, sense(pose) and sense_batch(poses)."
 
-def _spread_poses(world: World, count: int) -> NDArray[np.float64]:
-    margin = 2.0 * world.robot.radius
-    axis = np.linspace(margin, world.size - margin, 25)
-    gx, gy = np.meshgrid(axis, axis)
-    points = np.column_stack([gx.ravel(), gy.ravel()])
-    free = world_scene(world).clearance(points) >= margin
-    for polygon in world.obstacles:
-        free &= ~polygon_contains(polygon, points)
-    points = points[free]
-    start = world.robot.start
-    chosen = [np.array([start.x, start.y])]
-    nearest = np.linalg.norm(points - chosen[0], axis=1)
-    while len(chosen) < count and points.shape[0] and nearest.max() > 0.0:
-        index = int(np.argmax(nearest))
-        chosen.append(points[index])
-        nearest = np.minimum(nearest, np.linalg.norm(points - points[index], axis=1))
-    headings = [start.heading] + [_HEADINGS[i % len(_HEADINGS)] for i in range(len(chosen) - 1)]
-    return np.column_stack([np.array(chosen), np.array(headings)])
+    compass: bool = True
 
+    def context(self, seed: int) -> SensorContext:
+        """The world, its scene, ``rng_for(seed, "sensor")`` and, with :attr:`compass`, a
+        compass seeded with ``rng_for(seed, "compass")``."""
+        world = self.scene_world
+        return SensorContext(
+            world=world,
+            scene=world_scene(world),
+            rng=rng_for(seed, "sensor"),
+            compass=Compass(COMPASS_NOISE_DEG, rng_for(seed, "compass")) if self.compass else None,
+            seed=seed,
+        )
 
-# -- building sensors ------------------------------------------------------------------------
-
-
-def make_context(
-    *, seed: int = 0, world: World | None = None, compass: bool = True
-) -> SensorContext:
-    """The :class:`SensorContext` the kit builds sensors with.
-
-    Args:
-        seed: the run's seed; the sensor's generator is ``rng_for(seed, "sensor")``.
-        world: the world; the paper world when ``None``.
-        compass: whether to give the sensor a virtual compass (noise 2 degrees, seeded).
-    """
-    world = paper_world() if world is None else world
-    return SensorContext(
-        world=world,
-        scene=world_scene(world),
-        rng=rng_for(seed, "sensor"),
-        compass=Compass(COMPASS_NOISE_DEG, rng_for(seed, "compass")) if compass else None,
-        seed=seed,
-    )
-
-
-def make_sensor(
-    impl_or_factory: SensorSource,
-    options: object = None,
-    *,
-    seed: int = 0,
-    world: World | None = None,
-    compass: bool = True,
-) -> Sensor:
-    """Build a sensor the way a run would, for checking it.
-
-    Args:
-        impl_or_factory: a registered :class:`~viewatlas.core.registry.Implementation`, or a bare
-            factory ``factory(options, context)`` (its ``Options`` attribute, if any, gives
-            the default options).
-        options: an options instance, a mapping of option values (checked like a config
-            table), or ``None`` for the defaults.
-        seed: the seed of the sensor's and the compass's generators.
-        world: the world; the paper world when ``None``.
-        compass: whether the sensor gets a virtual compass.
-
-    Raises:
-        ConformanceError: the factory raised, or built something that is not a sensor.
-    """
-    src = source(impl_or_factory, "sensor")
-    factory, options_type, where = src.factory, src.options, src.where
-    opts = kit_options(options_type, options, where)
-    context = make_context(seed=seed, world=world, compass=compass)
-    try:
-        sensor = factory(opts, context)
-    except Exception as exc:
-        raise ConformanceError(
-            f"{where} does not build: factory(options, context) raised {type(exc).__name__}: "
-            f"{exc}; it must build from its default options and a SensorContext."
-        ) from None
-    try:
-        check_contract("sensor", where, sensor)
-    except PluginError as exc:
-        raise ConformanceError(
-            f"{exc} A sensor needs info, sense(pose) and sense_batch(poses)."
-        ) from None
-    result: Sensor = sensor
-    return result
+    @property
+    def poses(self) -> NDArray[np.float64]:
+        """The poses the checks sense at (:func:`~viewatlas.testing.samples.sensor_poses` of
+        the world), rows ``[x, y, heading]``: a fresh writeable array each call."""
+        return sensor_poses(self.scene_world)
 
 
 # -- reading views ---------------------------------------------------------------------------
@@ -245,20 +130,32 @@ def _sense_batch(sensor: Sensor, poses: NDArray[np.float64]) -> ViewBatch:
     return batch
 
 
-def _poses(poses: NDArray[np.float64] | None) -> NDArray[np.float64]:
-    return sensor_poses() if poses is None else np.array(poses, dtype=np.float64)
+def _first_difference(a: View, b: View, *, compass: bool = True) -> str:
+    if compass and a.compass != b.compass:
+        return f"compass {a.compass!r} vs {b.compass!r}"
+    if a.ranges.shape == b.ranges.shape:
+        same = np.isclose(a.ranges, b.ranges, rtol=0.0, atol=0.0, equal_nan=True)
+        diff = np.flatnonzero(~same)
+        if diff.size:
+            j = int(diff[0])
+            return f"beam {j}: {float(a.ranges[j])!r} vs {float(b.ranges[j])!r}"
+    return "bearings, shapes or declared values"
 
 
-# -- checks of one built sensor --------------------------------------------------------------
+# -- the checks ------------------------------------------------------------------------------
 
 
-def check_sensor_info(sensor: Sensor) -> None:
-    """Check that ``sensor.info`` is a :class:`SensorInfo` of sane types and values.
+def check_sensor_builds(impl: Checked, kit: SensorKit) -> None:
+    """Check that the sensor builds from the kit's options, with and without a compass, into
+    something with ``info``, ``sense`` and ``sense_batch``."""
+    for compass in (True, False):
+        dataclasses.replace(kit, compass=compass).build(impl)
 
-    Raises:
-        ConformanceError: a field has the wrong type or an impossible value, or ``info``
-            changes between two reads.
-    """
+
+def check_sensor_info(impl: Checked, kit: SensorKit) -> None:
+    """Check that ``sensor.info`` is a :class:`SensorInfo` of sane types and values, the same
+    at every read."""
+    sensor = kit.build(impl)
     info = _info(sensor)
     if not isinstance(info.beams, int) or isinstance(info.beams, bool) or info.beams < 1:
         raise ConformanceError(f"info.beams is {info.beams!r}; it must be an int >= 1.")
@@ -282,18 +179,14 @@ def check_sensor_info(sensor: Sensor) -> None:
         raise ConformanceError("info changes between two reads; a sensor's info is fixed.")
 
 
-def check_sensor_view_shape_and_dtype(
-    sensor: Sensor, poses: NDArray[np.float64] | None = None
-) -> None:
+def check_sensor_view_shape_and_dtype(impl: Checked, kit: SensorKit) -> None:
     """Check shapes and dtypes: float64 ranges and bearings of ``info.beams`` each.
 
     Bearings must lie in ``[-fov/2, fov/2]`` and be the same for every view; single views and
     batches must agree with :attr:`info` on the beam count, the max range and ``no_return``.
-
-    Raises:
-        ConformanceError: a view has the wrong shape, dtype or declared values.
     """
-    poses = _poses(poses)
+    sensor = kit.build(impl)
+    poses = kit.poses
     info = _info(sensor)
     views = _sense_all(sensor, poses)
     first = views[0]
@@ -342,27 +235,21 @@ def _check_array(what: str, array: object, shape: tuple[int, ...]) -> None:
 
 
 def _check_declared(at: str, max_range: float, no_return: str, info: SensorInfo) -> None:
-    if max_range != info.max_range:
-        raise ConformanceError(
-            f"{at}: max_range is {max_range!r} but info.max_range is {info.max_range!r}; they "
-            f"must be equal."
-        )
-    if no_return != info.no_return:
-        raise ConformanceError(
-            f"{at}: no_return is {no_return!r} but info.no_return is {info.no_return!r}; they "
-            f"must be equal."
-        )
+    for field, value, declared in (
+        ("max_range", max_range, info.max_range),
+        ("no_return", no_return, info.no_return),
+    ):
+        if value != declared:
+            raise ConformanceError(
+                f"{at}: {field} is {value!r} but info.{field} is {declared!r}; they must be equal."
+            )
 
 
-def check_sensor_bearings_increasing(
-    sensor: Sensor, poses: NDArray[np.float64] | None = None
-) -> None:
-    """Check that the bearings of every view are strictly increasing (counter-clockwise).
-
-    Raises:
-        ConformanceError: two neighbouring bearings are equal or decrease.
-    """
-    poses = _poses(poses)
+def check_sensor_bearings_increasing(impl: Checked, kit: SensorKit) -> None:
+    """Check that the bearings of every view, single or batch, are strictly increasing
+    (counter-clockwise)."""
+    sensor = kit.build(impl)
+    poses = kit.poses
     bearings = [v.bearings for v in _sense_all(sensor, poses[:1])]
     bearings.append(_sense_batch(sensor, poses[:2]).bearings)
     for b in bearings:
@@ -377,13 +264,10 @@ def check_sensor_bearings_increasing(
             )
 
 
-def check_sensor_no_nan(sensor: Sensor, poses: NDArray[np.float64] | None = None) -> None:
-    """Check that no view holds NaN, single or batch.
-
-    Raises:
-        ConformanceError: a range or bearing is NaN; the message names the pose and beams.
-    """
-    poses = _poses(poses)
+def check_sensor_no_nan(impl: Checked, kit: SensorKit) -> None:
+    """Check that no view holds NaN, single or batch; the message names the pose and beams."""
+    sensor = kit.build(impl)
+    poses = kit.poses
     views = _sense_all(sensor, poses)
     batch = _sense_batch(sensor, poses)
     rows = [(f"the view at pose {i}", v.ranges) for i, v in enumerate(views)]
@@ -398,241 +282,7 @@ def check_sensor_no_nan(sensor: Sensor, poses: NDArray[np.float64] | None = None
             )
 
 
-def check_sensor_compass(sensor: Sensor, poses: NDArray[np.float64] | None = None) -> None:
-    """Check that views carry a float compass reading exactly when ``info.compass`` is set.
-
-    Raises:
-        ConformanceError: a reading is missing, present when undeclared, not a finite float
-            in ``[-pi, pi]``, or a batch's readings are not a float64 array of one per view.
-    """
-    poses = _poses(poses)
-    info = _info(sensor)
-    views = _sense_all(sensor, poses)
-    batch = _sense_batch(sensor, poses)
-    if not info.compass:
-        for i, view in enumerate(views):
-            if view.compass is not None:
-                raise ConformanceError(
-                    f"the view at pose {i} has compass {view.compass!r} but info.compass is "
-                    f"False; set compass=None, or declare info.compass=True."
-                )
-        if batch.compass is not None:
-            raise ConformanceError(
-                "sense_batch() has compass readings but info.compass is False; set "
-                "compass=None, or declare info.compass=True."
-            )
-        return
-    for i, view in enumerate(views):
-        c = view.compass
-        if not isinstance(c, float) or not (math.isfinite(c) and abs(c) <= math.pi + 1e-12):
-            raise ConformanceError(
-                f"the view at pose {i} has compass {c!r} but info.compass is True; give the "
-                f"heading reading as a float in [-pi, pi] (context.compass.read(heading))."
-            )
-    readings = batch.compass
-    n = poses.shape[0]
-    if (
-        not isinstance(readings, np.ndarray)
-        or readings.dtype != np.float64
-        or readings.shape != (n,)
-        or not np.all(np.isfinite(readings))
-        or np.abs(readings).max() > math.pi + 1e-12
-    ):
-        raise ConformanceError(
-            f"sense_batch() compass is {readings!r} but info.compass is True; give one float64 "
-            f"reading in [-pi, pi] per pose, shape ({n},) (context.compass.read_many)."
-        )
-
-
-def check_sensor_does_not_mutate_input(
-    sensor: Sensor, poses: NDArray[np.float64] | None = None
-) -> None:
-    """Check that ``sense_batch`` leaves the pose array it is given unchanged and writeable.
-
-    Raises:
-        ConformanceError: the array's values or its writeable flag changed.
-    """
-    given = _poses(poses)
-    before = given.copy()
-    _sense_batch(sensor, given)
-    if not np.array_equal(given, before):
-        rows = np.flatnonzero(np.any(given != before, axis=1))
-        raise ConformanceError(
-            f"sense_batch() changed the poses it was given (rows {rows[:8].tolist()}, e.g. "
-            f"{before[rows[0]].tolist()} became {given[rows[0]].tolist()}); work on a copy "
-            f"(wrap headings into a new array, never in place)."
-        )
-    if not given.flags.writeable:
-        raise ConformanceError(
-            "sense_batch() made the pose array it was given read-only; leave the caller's "
-            "array as it was."
-        )
-
-
-def check_sensor_views_stay_unchanged(
-    sensor: Sensor, poses: NDArray[np.float64] | None = None
-) -> None:
-    """Check that a view does not change when the sensor senses again.
-
-    A sensor that fills a reused buffer and hands it out changes the views it gave before.
-
-    Raises:
-        ConformanceError: an earlier view's ranges changed after later calls.
-    """
-    poses = _poses(poses)
-    views = _sense_all(sensor, poses[:1], keep=False)
-    kept = np.array(views[0].ranges, copy=True)
-    batch = _sense_batch(sensor, poses[1:3])
-    kept_batch = np.array(batch.ranges, copy=True)
-    _sense_all(sensor, poses[1:])
-    _sense_batch(sensor, poses[::-1])
-    if not np.array_equal(views[0].ranges, kept, equal_nan=True):
-        raise ConformanceError(
-            "a view's ranges changed when the sensor sensed again; return a fresh array for "
-            "every view, never a buffer the sensor reuses."
-        )
-    if not np.array_equal(batch.ranges, kept_batch, equal_nan=True):
-        raise ConformanceError(
-            "a batch's ranges changed when the sensor sensed again; return a fresh array for "
-            "every batch, never a buffer the sensor reuses."
-        )
-
-
-# -- checks that build sensors ---------------------------------------------------------------
-
-
-def check_sensor_builds(
-    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that the sensor builds from its default options, with and without a compass.
-
-    Raises:
-        ConformanceError: the factory raised, or built something that lacks ``info``,
-            ``sense`` or ``sense_batch``.
-    """
-    make_sensor(impl_or_factory, options, world=world, compass=True)
-    make_sensor(impl_or_factory, options, world=world, compass=False)
-
-
-def check_sensor_deterministic(
-    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that two sensors built with the same seed give identical views.
-
-    Both sense the same sequence of poses, one at a time and then as a batch.
-
-    Raises:
-        ConformanceError: a view differs; the sensor draws random numbers from somewhere
-            other than ``context.rng`` (``random.random``, an unseeded ``default_rng()``).
-    """
-    poses = sensor_poses(world)
-    a = make_sensor(impl_or_factory, options, seed=7, world=world)
-    b = make_sensor(impl_or_factory, options, seed=7, world=world)
-    views_a, views_b = _sense_all(a, poses), _sense_all(b, poses)
-    batch_a, batch_b = _sense_batch(a, poses), _sense_batch(b, poses)
-    pairs = list(zip(views_a, views_b, strict=True))
-    pairs += [(batch_a[i], batch_b[i]) for i in range(poses.shape[0])]
-    for i, (va, vb) in enumerate(pairs):
-        if not _same_view(va, vb):
-            at = f"pose {i}" if i < poses.shape[0] else f"batch row {i - poses.shape[0]}"
-            raise ConformanceError(
-                f"two sensors built with the same seed give different views at {at} "
-                f"({_first_difference(va, vb)}); draw every random number from context.rng "
-                f"(never random.random or an unseeded np.random.default_rng())."
-            )
-
-
-def check_sensor_seed_independent(
-    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that a sensor declaring ``"deterministic"`` gives ranges that ignore the seed.
-
-    ``"deterministic"`` declares a noise-free measurement model (with the default options):
-    the ranges depend on the pose only. Sensors built with two different seeds must give
-    identical ranges; compass readings, noisy by design, are not compared.
-
-    Raises:
-        ConformanceError: the ranges change with the seed.
-    """
-    poses = sensor_poses(world)
-    a = _sense_all(make_sensor(impl_or_factory, options, seed=1, world=world), poses)
-    b = _sense_all(make_sensor(impl_or_factory, options, seed=2, world=world), poses)
-    for i, (va, vb) in enumerate(zip(a, b, strict=True)):
-        if not np.array_equal(va.ranges, vb.ranges, equal_nan=True):
-            raise ConformanceError(
-                f"sensors built with seeds 1 and 2 give different ranges at pose {i} "
-                f"({_first_difference(va, vb, compass=False)}) but the sensor declares "
-                f"'deterministic'; make the default options noise-free, or do not declare "
-                f"'deterministic'."
-            )
-
-
-def _same_view(a: View, b: View) -> bool:
-    """Exact equality of two views; NaN equals NaN (check_sensor_no_nan reports NaN)."""
-    return (
-        a.max_range == b.max_range
-        and a.no_return == b.no_return
-        and a.compass == b.compass
-        and np.array_equal(a.bearings, b.bearings, equal_nan=True)
-        and np.array_equal(a.ranges, b.ranges, equal_nan=True)
-    )
-
-
-def _first_difference(a: View, b: View, *, compass: bool = True) -> str:
-    if compass and a.compass != b.compass:
-        return f"compass {a.compass!r} vs {b.compass!r}"
-    if a.ranges.shape == b.ranges.shape:
-        same = np.isclose(a.ranges, b.ranges, rtol=0.0, atol=0.0, equal_nan=True)
-        diff = np.flatnonzero(~same)
-        if diff.size:
-            j = int(diff[0])
-            return f"beam {j}: {float(a.ranges[j])!r} vs {float(b.ranges[j])!r}"
-    return "bearings, shapes or declared values"
-
-
-def check_sensor_batch_matches_single(
-    impl_or_factory: SensorSource, options: object = None, *, world: World | None = None
-) -> None:
-    """Check that ``sense_batch`` gives what ``sense`` gives pose by pose (within 1e-9).
-
-    Two sensors are built with the same seed; one senses the poses one at a time, the other
-    as one batch. A noisy sensor passes when it draws its noise in pose order.
-
-    Raises:
-        ConformanceError: a batch row differs from the single view at the same pose.
-    """
-    poses = sensor_poses(world)
-    single = _sense_all(make_sensor(impl_or_factory, options, seed=3, world=world), poses)
-    batch = _sense_batch(make_sensor(impl_or_factory, options, seed=3, world=world), poses)
-    for i, view in enumerate(single):
-        row = batch[i]
-        close = view.ranges.shape == row.ranges.shape and np.allclose(
-            view.ranges, row.ranges, rtol=0.0, atol=BATCH_TOLERANCE, equal_nan=True
-        )
-        if not close:
-            raise ConformanceError(
-                f"sense_batch() row {i} differs from sense() at the same pose "
-                f"({_first_difference(view, row)}); a batch must give the views a loop of "
-                f"sense() gives (draw noise in pose order), or do not declare 'batch'."
-            )
-        if (view.compass is None) != (row.compass is None) or (
-            view.compass is not None
-            and row.compass is not None
-            and abs(view.compass - row.compass) > BATCH_TOLERANCE
-        ):
-            raise ConformanceError(
-                f"sense_batch() row {i} has compass {row.compass!r} but sense() gives "
-                f"{view.compass!r}; read the compass in pose order (context.compass.read_many)."
-            )
-
-
-def check_sensor_no_return_declared(
-    impl_or_factory: SensorSource,
-    options: object = None,
-    *,
-    world: World | None = None,
-    capabilities: Iterable[str] | None = None,
-) -> None:
+def check_sensor_no_return_declared(impl: Checked, kit: SensorKit) -> None:
     """Check that beams with no return read as ``info.no_return`` declares, never negative.
 
     Every reading must be >= 0; with ``"inf"`` no finite reading exceeds max range; with
@@ -641,32 +291,18 @@ def check_sensor_no_return_declared(
     sensor's beams into the world itself and requires every beam whose obstacle is clearly
     beyond max range to read exactly ``inf`` or exactly ``max_range``. If the sensor has an
     option ``max_range``, it is set small so that some beams cannot hit.
-
-    Args:
-        impl_or_factory: the sensor implementation or factory.
-        options: its options (``None``: the defaults).
-        world: the world; the paper world when ``None``.
-        capabilities: what the sensor declares; an implementation's own when ``None``.
-
-    Raises:
-        ConformanceError: a reading breaks the declared convention.
     """
-    if capabilities is None:
-        capabilities = (
-            impl_or_factory.capabilities if isinstance(impl_or_factory, Implementation) else ()
-        )
-    sees_pose = "pose" in set(capabilities)
-    world = paper_world() if world is None else world
-    poses = sensor_poses(world)
-    sensor = make_sensor(impl_or_factory, options, world=world)
+    world = kit.scene_world
+    poses = kit.poses
+    sensor = kit.build(impl)
     views = _sense_all(sensor, poses)
     _check_conventions(sensor, views, "with its default options")
-    if not sees_pose:
+    if "pose" not in source(impl, "sensor").capabilities:
         return
     true = _true_distances(world, poses, views[0].bearings)
-    small = _small_options(impl_or_factory, options, true)
+    small = _small_options(impl, kit.options, true)
     if small is not None:
-        sensor = make_sensor(impl_or_factory, small, world=world)
+        sensor = kit.build(impl, options=small)
         views = _sense_all(sensor, poses)
         true = _true_distances(world, poses, views[0].bearings)
         _check_conventions(sensor, views, f"with max_range = {small.max_range:.6g}")
@@ -721,69 +357,198 @@ def _true_distances(
     angles = poses[:, 2:3] + np.asarray(bearings, dtype=np.float64)[None, :]
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1).reshape(-1, 2)
     origins = np.repeat(poses[:, :2], angles.shape[1], axis=0)
-    distances = world_scene(world).cast(origins, directions)
-    result: NDArray[np.float64] = distances.reshape(angles.shape)
-    return result
+    distances: NDArray[np.float64] = world_scene(world).cast(origins, directions)
+    return distances.reshape(angles.shape)
 
 
-def _small_options(
-    impl_or_factory: SensorSource, options: object, true: NDArray[np.float64]
-) -> Any:
+def _small_options(impl: Checked, options: object, true: NDArray[np.float64]) -> Any:
     """The sensor's options with ``max_range`` set so that about half the beams miss."""
-    src = source(impl_or_factory, "sensor")
-    options_type, where = src.options, src.where
-    base = kit_options(options_type, options, where)
+    src = source(impl, "sensor")
+    base = kit_options(src.options, options, src.where)
     if base is None or not dataclasses.is_dataclass(base) or isinstance(base, type):
         return None
     names = {f.name for f in dataclasses.fields(base)}
-    default = getattr(base, "max_range", None)
-    if "max_range" not in names or not isinstance(default, float):
-        return None
     finite = true[np.isfinite(true)]
-    if not finite.size:
+    if (
+        "max_range" not in names
+        or not isinstance(getattr(base, "max_range", None), float)
+        or not finite.size
+    ):
         return None
     return dataclasses.replace(base, max_range=float(np.median(finite)))
 
 
+def check_sensor_compass(impl: Checked, kit: SensorKit) -> None:
+    """Check that views carry a compass reading exactly when ``info.compass`` is set: a
+    finite float in ``[-pi, pi]`` per view, a float64 array of one per pose per batch."""
+    sensor = kit.build(impl)
+    poses = kit.poses
+    info = _info(sensor)
+    views = _sense_all(sensor, poses)
+    batch = _sense_batch(sensor, poses)
+    if not info.compass:
+        for i, view in enumerate(views):
+            if view.compass is not None:
+                raise ConformanceError(
+                    f"the view at pose {i} has compass {view.compass!r} but info.compass is "
+                    f"False; set compass=None, or declare info.compass=True."
+                )
+        if batch.compass is not None:
+            raise ConformanceError(
+                "sense_batch() has compass readings but info.compass is False; set "
+                "compass=None, or declare info.compass=True."
+            )
+        return
+    for i, view in enumerate(views):
+        c = view.compass
+        if not isinstance(c, float) or not (math.isfinite(c) and abs(c) <= math.pi + 1e-12):
+            raise ConformanceError(
+                f"the view at pose {i} has compass {c!r} but info.compass is True; give the "
+                f"heading reading as a float in [-pi, pi] (context.compass.read(heading))."
+            )
+    readings = batch.compass
+    n = poses.shape[0]
+    if (
+        not isinstance(readings, np.ndarray)
+        or readings.dtype != np.float64
+        or readings.shape != (n,)
+        or not np.all(np.isfinite(readings))
+        or np.abs(readings).max() > math.pi + 1e-12
+    ):
+        raise ConformanceError(
+            f"sense_batch() compass is {readings!r} but info.compass is True; give one float64 "
+            f"reading in [-pi, pi] per pose, shape ({n},) (context.compass.read_many)."
+        )
+
+
+def check_sensor_deterministic(impl: Checked, kit: SensorKit) -> None:
+    """Check that two sensors built with the same seed give identical views, sensing the same
+    poses one at a time and then as a batch (a sensor drawing random numbers from anywhere
+    but ``context.rng`` fails)."""
+    poses = kit.poses
+    a, b = kit.build(impl, seed=7), kit.build(impl, seed=7)
+    pairs = list(zip(_sense_all(a, poses), _sense_all(b, poses), strict=True))
+    batch_a, batch_b = _sense_batch(a, poses), _sense_batch(b, poses)
+    pairs += [(batch_a[i], batch_b[i]) for i in range(poses.shape[0])]
+    for i, (va, vb) in enumerate(pairs):
+        if not va.equals(vb, nan_equal=True):
+            at = f"pose {i}" if i < poses.shape[0] else f"batch row {i - poses.shape[0]}"
+            raise ConformanceError(
+                f"two sensors built with the same seed give different views at {at} "
+                f"({_first_difference(va, vb)}); draw every random number from context.rng "
+                f"(never random.random or an unseeded np.random.default_rng())."
+            )
+
+
+def check_sensor_seed_independent(impl: Checked, kit: SensorKit) -> None:
+    """Check that a sensor declaring ``"deterministic"`` (a noise-free measurement model with
+    the default options) gives the same ranges when built with seeds 1 and 2; compass
+    readings, noisy by design, are not compared."""
+    poses = kit.poses
+    a = _sense_all(kit.build(impl, seed=1), poses)
+    b = _sense_all(kit.build(impl, seed=2), poses)
+    for i, (va, vb) in enumerate(zip(a, b, strict=True)):
+        if not np.array_equal(va.ranges, vb.ranges, equal_nan=True):
+            raise ConformanceError(
+                f"sensors built with seeds 1 and 2 give different ranges at pose {i} "
+                f"({_first_difference(va, vb, compass=False)}) but the sensor declares "
+                f"'deterministic'; make the default options noise-free, or do not declare "
+                f"'deterministic'."
+            )
+
+
+def check_sensor_does_not_mutate_input(impl: Checked, kit: SensorKit) -> None:
+    """Check that ``sense_batch`` leaves the pose array it is given unchanged and writeable."""
+    sensor = kit.build(impl)
+    given = kit.poses
+    before = given.copy()
+    _sense_batch(sensor, given)
+    if not np.array_equal(given, before):
+        rows = np.flatnonzero(np.any(given != before, axis=1))
+        raise ConformanceError(
+            f"sense_batch() changed the poses it was given (rows {rows[:8].tolist()}, e.g. "
+            f"{before[rows[0]].tolist()} became {given[rows[0]].tolist()}); work on a copy "
+            f"(wrap headings into a new array, never in place)."
+        )
+    if not given.flags.writeable:
+        raise ConformanceError(
+            "sense_batch() made the pose array it was given read-only; leave the caller's "
+            "array as it was."
+        )
+
+
+def check_sensor_views_stay_unchanged(impl: Checked, kit: SensorKit) -> None:
+    """Check that a view, or a batch, does not change when the sensor senses again (as it
+    does when a sensor fills a reused buffer and hands it out)."""
+    sensor = kit.build(impl)
+    poses = kit.poses
+    views = _sense_all(sensor, poses[:1], keep=False)
+    kept = np.array(views[0].ranges, copy=True)
+    batch = _sense_batch(sensor, poses[1:3])
+    kept_batch = np.array(batch.ranges, copy=True)
+    _sense_all(sensor, poses[1:])
+    _sense_batch(sensor, poses[::-1])
+    for what, ranges, before in (
+        ("view", views[0].ranges, kept),
+        ("batch", batch.ranges, kept_batch),
+    ):
+        if not np.array_equal(ranges, before, equal_nan=True):
+            raise ConformanceError(
+                f"a {what}'s ranges changed when the sensor sensed again; return a fresh array "
+                f"for every {what}, never a buffer the sensor reuses."
+            )
+
+
+def check_sensor_batch_matches_single(impl: Checked, kit: SensorKit) -> None:
+    """Check that ``sense_batch`` gives what ``sense`` gives pose by pose (within
+    :data:`BATCH_TOLERANCE`): two sensors built with the same seed sense the poses, one at a
+    time and as one batch. A noisy sensor passes when it draws its noise in pose order."""
+    poses = kit.poses
+    single = _sense_all(kit.build(impl, seed=3), poses)
+    batch = _sense_batch(kit.build(impl, seed=3), poses)
+    for i, view in enumerate(single):
+        row = batch[i]
+        close = view.ranges.shape == row.ranges.shape and np.allclose(
+            view.ranges, row.ranges, rtol=0.0, atol=BATCH_TOLERANCE, equal_nan=True
+        )
+        if not close:
+            raise ConformanceError(
+                f"sense_batch() row {i} differs from sense() at the same pose "
+                f"({_first_difference(view, row)}); a batch must give the views a loop of "
+                f"sense() gives (draw noise in pose order), or do not declare 'batch'."
+            )
+        if (view.compass is None) != (row.compass is None) or (
+            view.compass is not None
+            and row.compass is not None
+            and abs(view.compass - row.compass) > BATCH_TOLERANCE
+        ):
+            raise ConformanceError(
+                f"sense_batch() row {i} has compass {row.compass!r} but sense() gives "
+                f"{view.compass!r}; read the compass in pose order (context.compass.read_many)."
+            )
+
+
 # -- the catalogue ---------------------------------------------------------------------------
 
-_OneSensorCheck = Callable[[Sensor, NDArray[np.float64] | None], None]
-_BuildingCheck = Callable[..., None]
+KIT = SensorKit
+"""The kit the ``sensor`` checks take."""
 
-
-def _built(check: _OneSensorCheck, *, gate: bool = False) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(make_sensor(impl, world=world), sensor_poses(world))
-
-    return SlotCheck("sensor", check.__name__, run, gate=gate)
-
-
-def _building(
-    check: _BuildingCheck, *, requires: Iterable[str] = (), gate: bool = False
-) -> SlotCheck:
-    def run(impl: Implementation, world: World | None) -> None:
-        check(impl, world=world)
-
-    return SlotCheck("sensor", check.__name__, run, requires=frozenset(requires), gate=gate)
-
-
-def _run_info(impl: Implementation, world: World | None) -> None:
-    check_sensor_info(make_sensor(impl, world=world))
-
-
-CHECKS: tuple[SlotCheck, ...] = (
-    _building(check_sensor_builds, gate=True),
-    SlotCheck("sensor", "check_sensor_info", _run_info, gate=True),
-    _built(check_sensor_view_shape_and_dtype),
-    _built(check_sensor_bearings_increasing),
-    _built(check_sensor_no_nan),
-    _building(check_sensor_no_return_declared),
-    _built(check_sensor_compass),
-    _building(check_sensor_deterministic),
-    _building(check_sensor_seed_independent, requires=("deterministic",)),
-    _built(check_sensor_does_not_mutate_input),
-    _built(check_sensor_views_stay_unchanged),
-    _building(check_sensor_batch_matches_single, requires=("batch",)),
+CHECKS: tuple[SlotCheck, ...] = tuple(
+    SlotCheck.of("sensor", check, **how)
+    for check, how in (
+        (check_sensor_builds, {"gate": True}),
+        (check_sensor_info, {"gate": True}),
+        (check_sensor_view_shape_and_dtype, {}),
+        (check_sensor_bearings_increasing, {}),
+        (check_sensor_no_nan, {}),
+        (check_sensor_no_return_declared, {}),
+        (check_sensor_compass, {}),
+        (check_sensor_deterministic, {}),
+        (check_sensor_seed_independent, {"requires": ("deterministic",)}),
+        (check_sensor_does_not_mutate_input, {}),
+        (check_sensor_views_stay_unchanged, {}),
+        (check_sensor_batch_matches_single, {"requires": ("batch",)}),
+    )
 )
 """The checks of the ``sensor`` slot, in the order they run."""
 
@@ -791,6 +556,10 @@ CHECKS: tuple[SlotCheck, ...] = (
 __all__ = [
     "BATCH_TOLERANCE",
     "CHECKS",
+    "COMPASS_NOISE_DEG",
+    "KIT",
+    "MISS_MARGIN",
+    "SensorKit",
     "check_sensor_batch_matches_single",
     "check_sensor_builds",
     "check_sensor_compass",
@@ -802,9 +571,4 @@ __all__ = [
     "check_sensor_seed_independent",
     "check_sensor_view_shape_and_dtype",
     "check_sensor_views_stay_unchanged",
-    "make_context",
-    "make_sensor",
-    "paper_world",
-    "sensor_poses",
-    "world_scene",
 ]

@@ -16,12 +16,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import viewatlas.testing.filter_checks as kit
+import viewatlas.testing.filter_checks as filter_checks
 from viewatlas.core.contracts import Candidates, Code, CommandLimits, LoopFilterContext
 from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.testing import ConformanceError, check_plugin, registered_implementations
 from viewatlas.testing.checks import slot_checks
+from viewatlas.testing.filter_checks import FilterKit
 from viewatlas_plugins import filters
 from viewatlas_plugins.filters import (
     CompassFilter,
@@ -68,6 +69,7 @@ def candidates(codes: list[Code], *, first_id: int = 0) -> Candidates:
 
 
 VARIED = "UDTOUD"  # 6 symbols, 4 kinds
+KIT = FilterKit()  # shared by the tests, as the kit's runs share it
 
 
 # -- uniformity ------------------------------------------------------------------------------
@@ -387,27 +389,53 @@ def test_each_plain_check_raises_conformance_error_with_the_message(
 ) -> None:
     (impl,) = list(registered_implementations(broken(module))["loop_filters"])
     with pytest.raises(ConformanceError, match=BROKEN[module][check]):
-        getattr(kit, check)(impl)
+        getattr(filter_checks, check)(impl, KIT)
 
 
 def test_plain_checks_take_a_bare_factory_with_its_options() -> None:
-    kit.check_filter_heading_limit(CompassFilter, CompassOptions(limit_deg=10.0))
-    kit.check_filter_idempotent(Uniformity, {"min_symbols": 5})
+    filter_checks.check_filter_heading_limit(
+        CompassFilter, FilterKit(CompassOptions(limit_deg=10.0))
+    )
+    filter_checks.check_filter_idempotent(Uniformity, FilterKit({"min_symbols": 5}))
     with pytest.raises(ConformanceError, match="unknown option 'min_symbol'"):
-        kit.check_filter_idempotent(Uniformity, {"min_symbol": 5})
+        filter_checks.check_filter_idempotent(Uniformity, FilterKit({"min_symbol": 5}))
     with pytest.raises(ConformanceError, match="does not build: factory"):
-        kit.check_filter_builds(Supervisor, SupervisorOptions(max_calls_per_search=0))
+        filter_checks.check_filter_builds(
+            Supervisor, FilterKit(SupervisorOptions(max_calls_per_search=0))
+        )
+
+
+def test_the_kit_gives_fresh_candidates_every_time() -> None:
+    first, second = KIT.mixed, KIT.mixed
+    assert len(first) == filter_checks.CANDIDATES
+    assert first.compass is not second.compass and first.codes[0] is not second.codes[0]
+    np.mod(first.compass, 1.0, out=first.compass)  # what filter_mutates does to its candidates
+    assert np.array_equal(KIT.mixed.compass, second.compass, equal_nan=True)
+    off = KIT.no_compass
+    assert np.isnan(off.compass).all() and all(c.compass is None for c in off.codes)
+    assert [c.symbols for c in off.codes] == [c.symbols for c in second.codes]
+    assert KIT.scenarios[0].candidates is not KIT.scenarios[0].candidates
+
+
+def test_a_filter_that_changes_its_candidates_does_not_change_the_next_checks() -> None:
+    (mutating,) = list(registered_implementations(broken("filter_mutates"))["loop_filters"])
+    with pytest.raises(ConformanceError):
+        filter_checks.check_filter_does_not_mutate(mutating, KIT)
+    compass = PluginHost().implementation("loop_filters", "compass")
+    for check in slot_checks("loop_filters"):
+        if check.skip_reason(compass) is None:
+            check.run(compass, KIT)
 
 
 def test_every_filter_check_is_documented_and_registered() -> None:
     names = [c.name for c in slot_checks("loop_filters")]
     public = [
         n
-        for n, f in inspect.getmembers(kit, inspect.isfunction)
-        if n.startswith("check_") and f.__module__ == kit.__name__
+        for n, f in inspect.getmembers(filter_checks, inspect.isfunction)
+        if n.startswith("check_") and f.__module__ == filter_checks.__name__
     ]
     assert sorted(names) == sorted(public)
-    assert all(getattr(kit, n).__doc__ for n in names)
+    assert all(getattr(filter_checks, n).__doc__ for n in names)
 
 
 def test_the_filters_stay_on_the_learning_side_of_the_firewall() -> None:

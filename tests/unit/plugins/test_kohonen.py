@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-import viewatlas.testing.memory_checks as kit
+import viewatlas.testing.memory_checks as memory_checks
 from viewatlas.core.contracts import (
     ZERO_COMMAND,
     Code,
@@ -27,12 +27,14 @@ from viewatlas.core.contracts import (
 from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.host import PluginHost
 from viewatlas.testing import ConformanceError, check_plugin, registered_implementations
+from viewatlas.testing.building import KIT_LIMITS
 from viewatlas.testing.checks import slot_checks
-from viewatlas.testing.memory_checks import KIT_LIMITS, LandmarkField, exact_pairs
+from viewatlas.testing.memory_checks import LandmarkField, MemoryKit, exact_pairs
 from viewatlas_plugins import kohonen
 from viewatlas_plugins.kohonen import Kohonen, KohonenOptions
 
 FIELD = LandmarkField.random(np.random.default_rng(7))
+KIT = MemoryKit()
 MAX_MOVE = KIT_LIMITS.max_move
 
 
@@ -380,7 +382,7 @@ def test_each_broken_memory_fails_its_check_with_the_message(module: str) -> Non
     )
     check, pattern = BROKEN[module]
     with pytest.raises(ConformanceError, match=pattern):
-        getattr(kit, check)(impl)
+        getattr(memory_checks, check)(impl, KIT)
 
 
 def test_the_kit_report_fails_only_the_broken_check() -> None:
@@ -390,19 +392,33 @@ def test_the_kit_report_fails_only_the_broken_check() -> None:
 
 
 def test_plain_checks_take_a_bare_factory_with_its_options() -> None:
-    kit.check_memory_zero_command(Kohonen, KohonenOptions(robust_rounds=0))
+    memory_checks.check_memory_zero_command(Kohonen, MemoryKit(KohonenOptions(robust_rounds=0)))
     with pytest.raises(ConformanceError, match="unknown option 'min_match'"):
-        kit.check_memory_builds(Kohonen, {"min_match": 3})
+        memory_checks.check_memory_builds(Kohonen, MemoryKit({"min_match": 3}))
     with pytest.raises(ConformanceError, match="does not build: factory"):
-        kit.check_memory_builds(Kohonen, KohonenOptions(min_matches=0))
+        memory_checks.check_memory_builds(Kohonen, MemoryKit(KohonenOptions(min_matches=0)))
+
+
+def test_the_kit_gives_the_same_pairs_as_fresh_copies_every_time() -> None:
+    first, second = KIT.training, KIT.training
+    assert len(first) == memory_checks.TRAINING_PAIRS
+    assert first is not second and first[0] is not second[0]
+    assert first[0].before is not second[0].before
+    assert all(
+        a.before.equals(b.before) and a.command == b.command and a.after.equals(b.after)
+        for a, b in zip(first, second, strict=True)
+    )
+    np.random.default_rng(0).shuffle(first)  # what memory_shuffles does to the list it is given
+    assert all(a.before.equals(b.before) for a, b in zip(KIT.training, second, strict=True))
+    assert not any(p.before.equals(q.before) for p in KIT.held_out[:5] for q in second[:5])
 
 
 def test_every_memory_check_is_documented_and_registered() -> None:
     names = [c.name for c in slot_checks("inverse_memory")]
     public = [
         n
-        for n, f in inspect.getmembers(kit, inspect.isfunction)
-        if n.startswith("check_") and f.__module__ == kit.__name__
+        for n, f in inspect.getmembers(memory_checks, inspect.isfunction)
+        if n.startswith("check_") and f.__module__ == memory_checks.__name__
     ]
     assert sorted(names) == sorted(public)
-    assert all(getattr(kit, n).__doc__ for n in names)
+    assert all(getattr(memory_checks, n).__doc__ for n in names)

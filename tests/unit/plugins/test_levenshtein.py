@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from codes import code_of, heavy_change_codes, perturbed_codes
 from viewatlas.core.contracts import Code, CommandLimits, ComponentContext, HeavyChange
 from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.testing import check_plugin
-from viewatlas.testing.heavy_change_checks import code_of, heavy_change_codes, perturbed_codes
 from viewatlas_plugins import levenshtein
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
@@ -379,18 +379,18 @@ def test_on_a_lap_of_the_paper_world_heavy_changes_are_few_and_at_real_changes()
 # module of tests/broken_plugins -> {the checks that must fail: a pattern of the message}
 BROKEN: dict[str, dict[str, str]] = {
     "heavy_self_heavy": {
-        "check_heavy_change_self_is_not_heavy": r"compare\(\) of code 0 \('ODUT'\) against itself "
+        "check_heavy_change_self_is_not_heavy": r"compare\(\) of code 0 \('\w+'\) against itself "
         r"gives heavy=True, score=0.0, prescription=\(\); a code against itself is never a heavy "
         r"change: return HeavyChange\(False, 0.0, \(\)\)",
     },
     "heavy_many_disagrees": {
-        "check_heavy_change_many_matches_single": r"compare_many\(\) of code 0 \('ODUT'\) gives "
+        "check_heavy_change_many_matches_single": r"compare_many\(\) of code 0 \('\w+'\) gives "
         r"HeavyChange\(heavy=True.* but compare\(\) gives HeavyChange\(heavy=False.*compare_many "
         r"must give the decisions of compare",
     },
     "heavy_asymmetric": {
-        "check_heavy_change_symmetric": r"compare\(a, b\) gives heavy=False, score=1.0 but "
-        r"compare\(b, a\) gives heavy=True, score=2.0 .*the test declares 'symmetric': analyse "
+        "check_heavy_change_symmetric": r"compare\(a, b\) gives heavy=\w+, score=[\d.]+ but "
+        r"compare\(b, a\) gives heavy=\w+, score=[\d.]+ .*the test declares 'symmetric': analyse "
         r"each pair in one canonical order",
     },
     "heavy_length_only": {
@@ -399,7 +399,7 @@ BROKEN: dict[str, dict[str, str]] = {
         r"Levenshtein distance \(2\); weigh the edits of the prescription",
     },
     "heavy_mutates": {
-        "check_heavy_change_does_not_mutate": r"code 0 \('ODUT'\) changed while being compared "
+        "check_heavy_change_does_not_mutate": r"code 0 \('\w+'\) changed while being compared "
         r".*must not change the codes it compares",
     },
     "heavy_numpy_types": {
@@ -408,8 +408,8 @@ BROKEN: dict[str, dict[str, str]] = {
     "heavy_hysteresis": {
         "check_heavy_change_deterministic": r"two tests built with the same seed give .* when the "
         r"pairs come in another order; a result must depend only on the two codes",
-        "check_heavy_change_decision_follows_score": r"is not heavy with score 1.0 but the pair "
-        r".* is heavy with score 1.0; a heavy change is a score above a threshold",
+        "check_heavy_change_decision_follows_score": r"is not heavy with score [\d.]+ but the pair "
+        r".* is heavy with score [\d.]+; a heavy change is a score above a threshold",
     },
 }
 

@@ -101,3 +101,19 @@ def test_invalid_options_name_the_option() -> None:
         overlap(min_points=0)
     with pytest.raises(ConfigError, match="motion_commands"):
         overlap(motion_commands=0.0)
+
+
+def test_a_view_with_nothing_in_sight_is_compared_when_the_encoder_keeps_outlines() -> None:
+    # An encoder that keeps outlines gives a view with no return an empty outline, not None
+    # (which means "this encoder keeps none" and stops the run with a ConfigError).
+    from viewatlas.core.contracts import View
+    from viewatlas_plugins.singular_points import SingularPoints, SingularPointsOptions
+
+    context = ComponentContext(LIMITS, np.random.default_rng(0))
+    encoder = SingularPoints(SingularPointsOptions(outline_points=96), context)
+    bearings = np.linspace(-math.pi / 2, math.pi / 2, 181)
+    blank = encoder.encode(View(np.full(181, np.inf), bearings, 20.0))
+    assert blank.outline is not None and blank.outline.shape == (0, 2)
+    wall = encoder.encode(View(np.full(181, 5.0), bearings, 20.0))
+    assert overlap().compare(blank, wall).heavy
+    assert overlap().compare(blank, blank) == HeavyChange(False, 0.0, ())

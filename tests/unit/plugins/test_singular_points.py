@@ -31,7 +31,7 @@ from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
 from viewatlas.host import PluginHost
 from viewatlas.testing import ConformanceError, check_plugin, parametrize_with_checks
-from viewatlas.testing.encoder_checks import encoder_views, make_encoder
+from viewatlas.testing.encoder_checks import EncoderKit
 from viewatlas.world.pose import Pose
 from viewatlas.world.scene import WorldScene
 from viewatlas.world.world import Robot, World, load_world
@@ -246,7 +246,7 @@ def test_every_beam_a_no_return_gives_an_empty_code_of_seven_columns() -> None:
 
 
 def test_codes_are_in_scan_order_float32_with_seven_columns_and_the_view_fields() -> None:
-    for view in encoder_views():
+    for view in EncoderKit().views:
         code = encoder().encode(view)
         assert set(code.symbols) <= set(ALPHABET)
         assert code.descriptors.dtype == np.float32
@@ -414,10 +414,7 @@ def test_plain_encoder_check_raises_conformance_error_with_the_message(
     (impl,) = list(kit.registered_implementations(broken(module))["view_encoder"])
     function = getattr(encoder_checks, check)
     with pytest.raises(ConformanceError, match=BROKEN[module][check]):
-        if check in ("check_encoder_deterministic", "check_encoder_seed_independent"):
-            function(impl)
-        else:
-            function(make_encoder(impl))
+        function(impl, EncoderKit())
 
 
 def test_a_factory_that_raises_fails_the_build_check_and_skips_the_rest() -> None:
