@@ -88,6 +88,7 @@ def build(
     options: object = None,
     *,
     needs: str,
+    on: str = "",
 ) -> Any:
     """Build a component of ``slot`` the way a run would, for checking it.
 
@@ -99,6 +100,7 @@ def build(
             table), or ``None`` for the defaults.
         needs: the sentence that says what the slot's contract needs, added to the message
             when a member is missing (``"A view encoder needs encode(view)."``).
+        on: what it is built on, for the message (``" on run.log"``), if anything.
 
     Raises:
         ConformanceError: the factory raised, or built something that misses a member of
@@ -109,10 +111,10 @@ def build(
     try:
         built = src.factory(opts, context)
     except Exception as exc:
+        reason = f"{type(exc).__name__}: {str(exc).rstrip('. ')}"
         raise ConformanceError(
-            f"{src.where} does not build: factory(options, context) raised "
-            f"{type(exc).__name__}: {exc}; it must build from its default options and a "
-            f"{type(context).__name__}."
+            f"{src.where} does not build{on}: factory(options, context) raised {reason}; it "
+            f"must build from its default options and a {type(context).__name__}."
         ) from None
     try:
         check_contract(slot, src.where, built)

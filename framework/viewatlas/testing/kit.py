@@ -82,6 +82,10 @@ class Kit:
         ``rng_for(seed, slot)`` (:func:`~viewatlas.testing.building.component_context`)."""
         return component_context(self.slot, seed=seed)
 
+    def built_on(self) -> str:
+        """What components are built on, for messages (``" on run.log"``); nothing here."""
+        return ""
+
     def build(self, impl: Checked, *, seed: int | None = None, options: object = UNSET) -> Any:
         """Build a component of the slot from ``impl`` the way a run would.
 
@@ -100,6 +104,7 @@ class Kit:
             self.context(self.seed if seed is None else seed),
             self.options if options is UNSET else options,
             needs=self.needs,
+            on=self.built_on(),
         )
 
 

@@ -29,8 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from viewatlas.core.contracts import View
-from viewatlas.core.errors import PluginError, UserError
-from viewatlas.host import check_contract
+from viewatlas.core.errors import UserError
 from viewatlas.testing.building import kit_options, source
 from viewatlas.testing.checks import ConformanceError, SlotCheck
 from viewatlas.testing.kit import UNSET, Checked, Kit
@@ -82,27 +81,9 @@ class ReplayKit(Kit):
         opts = kit_options(src.options, self.options if options is UNSET else options, src.where)
         return src.factory(opts, self.context(self.seed))
 
-    def build(
-        self, impl: Checked, *, seed: int | None = None, options: object = UNSET
-    ) -> ReplaySource:
-        """Build a replay source on :attr:`log` the way ``viewatlas replay`` would; a
-        :class:`ConformanceError` when the factory raised or built no replay source."""
-        where, context = source(impl, self.slot).where, self.context(self.seed)
-        try:
-            built = self.unchecked(impl, options)
-        except ConformanceError:
-            raise
-        except Exception as exc:
-            raise ConformanceError(
-                f"{where} does not build on {context.path}: factory(options, context) raised "
-                f"{_reason(exc)}; it must build from its default options and a ReplayContext."
-            ) from None
-        try:
-            check_contract(self.slot, where, built)
-        except PluginError as exc:
-            raise ConformanceError(f"{exc} {self.needs}") from None
-        result: ReplaySource = built
-        return result
+    def built_on(self) -> str:
+        """`` on LOG``: a replay source is built on a log."""
+        return f" on {self.log}"
 
     @contextmanager
     def scratch(self) -> Iterator[Path]:
