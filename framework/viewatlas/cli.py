@@ -178,6 +178,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--quiet", action="store_true", help="no progress bar, print only errors and notes"
     )
 
+    p = sub.add_parser(
+        "sweep",
+        help="run a job over many worlds, seeds and configs on Dask (a sweep spec)",
+    )
+    p.add_argument("spec", type=Path, metavar="SPEC.toml", help="the sweep spec (docs/sweeps.md)")
+    p.add_argument(
+        "--workers", type=int, metavar="N", help="local worker processes (default: one per core)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="a running Dask scheduler to use instead, e.g. tcp://127.0.0.1:8786",
+    )
+    p.add_argument("--out", type=Path, metavar="DIR", help="default: runs/sweep-<spec's name>")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
+
     p = sub.add_parser("check-plugin", help="run the conformance kit on a plugin")
     p.add_argument("name", help="a registered name (e.g. range1d, or sensor:range1d)")
     return parser
@@ -224,6 +240,7 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         "route": _cmd_route,
         "navigate": _cmd_navigate,
         "replay": _cmd_replay,
+        "sweep": _cmd_sweep,
         "check-plugin": _cmd_check_plugin,
     }
     return handlers[args.command](args, out)
@@ -654,6 +671,38 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         for path in written:
             out.write(f"wrote {path}\n")
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.runs.sweep import Sweep
+
+    spec: Path = args.spec
+    if not spec.is_file():
+        raise UserError(f"sweep spec {spec} does not exist or is not a file.")
+    if args.scheduler is not None and args.workers is not None:
+        raise UserError("--workers sizes the local cluster; with --scheduler, start the workers.")
+    out_dir: Path = args.out or Path("runs") / f"sweep-{spec.stem}"
+    sweep = Sweep(
+        spec,
+        out_dir,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+        command=["viewatlas", *args.argv],
+    )
+    written = sweep.run()
+    outcomes = list(sweep.outcomes.values())
+    failed = [o for o in outcomes if o.status == "failed"]
+    if not args.quiet:
+        out.write(
+            f"{len(outcomes)} cells: {len(outcomes) - len(failed)} done, {len(failed)} failed, "
+            f"{sweep.skipped} already finished before this run\n"
+        )
+        for outcome in failed:
+            out.write(f"failed {outcome.cell.name}: {outcome.error}\n")
+        for path in written:
+            out.write(f"wrote {path}\n")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -513,6 +513,93 @@ def statistics_figure(statistics: LapStatistics, *, dpi: float = 100.0) -> Figur
     return fig
 
 
+def sweep_figure(
+    rows: Sequence[Mapping[str, object]],
+    metrics: Sequence[str],
+    configuration: Sequence[str],
+    *,
+    pooled: str | None = None,
+    title: str = "",
+    dpi: float = 100.0,
+) -> Figure:
+    """``sweep.png``: one panel per metric, the configurations side by side, every cell shown.
+
+    Args:
+        rows: one mapping per finished cell (a row of ``results.csv``).
+        metrics: the metrics to show, one panel each; a cell without a number for a metric is
+            left out of that panel.
+        configuration: the keys of a row whose values name its configuration (``grid``,
+            ``driver``); the cells of one configuration differ by seed, and by ``pooled``.
+        pooled: the key of a row whose value the configurations are pooled over (``world``,
+            ``log`` or ``model``), told apart by the dots' shapes when there are few.
+        title: the figure's title.
+        dpi: the figure's resolution.
+
+    Every cell is a dot, coloured by its seed and spread sideways so that equal values stay
+    apart; a bar marks each configuration's mean.
+
+    Returns:
+        The figure, on an Agg canvas (no display, no pyplot).
+    """
+    columns = min(3, max(1, len(metrics)))
+    lines = max(1, math.ceil(len(metrics) / columns))
+    fig, _ = _new_figure((4.2 * columns, 3.4 * lines + 0.6), dpi)
+    fig.suptitle(title)
+
+    def label_of(row: Mapping[str, object]) -> str:
+        return " / ".join(str(row.get(k, "")) for k in configuration) or "all"
+
+    labels = list(dict.fromkeys(label_of(r) for r in rows))
+    seeds = sorted({str(r.get("seed", "")) for r in rows}, key=lambda s: (len(s), s))
+    places = list(dict.fromkeys(str(r.get(pooled, "")) for r in rows)) if pooled else [""]
+    shapes = "os^Dv<>PX*" if len(places) <= 10 else "o" * len(places)
+    palette = mpl.colormaps["tab10"]
+    if not metrics:
+        ax = fig.add_subplot()
+        ax.text(0.5, 0.5, "no finished cell to show", transform=ax.transAxes, ha="center")
+        ax.set_axis_off()
+        return fig
+    for k, metric in enumerate(metrics):
+        ax = fig.add_subplot(lines, columns, k + 1)
+        ax.set_title(metric.replace("_", " "))
+        shown = 0
+        for x, label in enumerate(labels):
+            values: list[float] = []
+            for j, row in enumerate(r for r in rows if label_of(r) == label):
+                value = row.get(metric)
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    continue
+                if not math.isfinite(value):
+                    continue
+                values.append(float(value))
+                colour = palette(seeds.index(str(row.get("seed", ""))) % 10)
+                shape = shapes[places.index(str(row.get(pooled, ""))) if pooled else 0]
+                offset = 0.5 * (((j * 0.618) % 1.0) - 0.5)
+                ax.plot(x + offset, value, shape, ms=4, alpha=0.8, color=colour)
+            if values:
+                mean = sum(values) / len(values)
+                ax.plot([x - 0.3, x + 0.3], [mean, mean], color="0.2", lw=2)
+                shown += len(values)
+        if not shown:
+            ax.text(0.5, 0.5, "no cell has a value", transform=ax.transAxes, ha="center")
+        ax.set_xticks(range(len(labels)), labels, rotation=20 if len(labels) > 3 else 0)
+        ax.set_xlim(-0.6, len(labels) - 0.4)
+        ax.grid(axis="y", alpha=0.3)
+    handles = [
+        mpl.lines.Line2D([], [], ls="", marker="o", color=palette(i % 10), label=f"seed {s}")
+        for i, s in enumerate(seeds)
+        if s
+    ]
+    if pooled and len(places) <= 10:
+        handles += [
+            mpl.lines.Line2D([], [], ls="", marker=shapes[i], color="0.4", label=place)
+            for i, place in enumerate(places)
+        ]
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncols=min(8, len(handles)))
+    return fig
+
+
 __all__ = [
     "beam_ends",
     "range_figure",
@@ -520,4 +607,5 @@ __all__ = [
     "save_figure",
     "statistics_figure",
     "supervisor_figure",
+    "sweep_figure",
 ]

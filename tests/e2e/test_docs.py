@@ -15,6 +15,7 @@ from viewatlas.core.config import default_text, load_config
 from viewatlas.core.slots import SLOT_SPECS, SLOTS
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import resolved_config
+from viewatlas.runs.sweep import load_spec, plan
 
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
@@ -67,7 +68,22 @@ def test_every_documented_config_snippet_loads(doc: Path, tmp_path: Path) -> Non
             continue  # a pyproject or world snippet, checked elsewhere
         path = tmp_path / f"snippet{i}.toml"
         path.write_text(text)
+        if "job" in data:  # a sweep spec: it reads, and makes its cells unless it names files
+            spec = load_spec(path)
+            if not (
+                spec.logs
+                or spec.models
+                or any(w.endswith(".toml") for w in spec.worlds if isinstance(w, str))
+            ):
+                assert plan(spec, path, tmp_path / "out")
+            continue
         resolved_config(load_config(path), host)
+
+
+@pytest.mark.parametrize("spec", sorted((ROOT / "docs" / "sweeps").glob("*.toml")), ids=str)
+def test_every_shipped_sweep_spec_makes_its_cells(spec: Path, tmp_path: Path) -> None:
+    cells = plan(load_spec(spec), spec, tmp_path)
+    assert len(cells) == len({c.name for c in cells}) > 1
 
 
 def _as_list(use: object) -> list[str]:

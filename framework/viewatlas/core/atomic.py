@@ -46,6 +46,15 @@ def write_text(target: Path | str, text: str) -> Path:
     return Path(target)
 
 
+def write_bytes(target: Path | str, data: bytes) -> Path:
+    """Write ``data`` to ``target`` atomically and return the target path."""
+    with atomic_path(target) as tmp, open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    return Path(target)
+
+
 def write_json(target: Path | str, data: Any) -> Path:
     """Write ``data`` as indented JSON to ``target`` atomically."""
     return write_text(target, json.dumps(data, indent=2, sort_keys=False) + "\n")

@@ -313,8 +313,7 @@ class NavigationRun(Job):
             self.goal_poses[:drawn],
             [t.success for t in self.results[:drawn]],
             title=(
-                f"{self.world.name}: {drawn} of {len(self.results)} trials, success rate "
-                f"{rate:.2f}"
+                f"{self.world.name}: {drawn} of {len(self.results)} trials, success rate {rate:.2f}"
             ),
         )
         return [save_figure(fig, self.out_dir / "routes.png")]

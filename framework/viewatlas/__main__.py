@@ -1,0 +1,5 @@
+"""``python -m viewatlas``: the ``viewatlas`` command line (what a sweep's cells run)."""
+
+from viewatlas.cli import main
+
+raise SystemExit(main())
