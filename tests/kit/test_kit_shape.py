@@ -4,6 +4,8 @@ kits are made from their slot's name, and the heavy-change kit assumes no encode
 from __future__ import annotations
 
 import inspect
+import subprocess
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -24,6 +26,7 @@ from viewatlas.testing import (
     slot_kit,
 )
 from viewatlas.testing.heavy_change_checks import HeavyChangeKit
+from viewatlas.world.world import World
 from viewatlas_plugins import levenshtein
 from viewatlas_plugins.levenshtein import Levenshtein, LevenshteinOptions
 
@@ -139,3 +142,32 @@ def test_a_kit_whose_encoder_fails_on_a_sample_says_so() -> None:
     kit = HeavyChangeKit(encoder=Fails, encoder_options=None)
     with pytest.raises(ConformanceError, match=r"fails on sample view 5 \(ValueError: nothing"):
         kit.codes  # noqa: B018
+
+
+def test_the_shipped_paper_views_are_those_the_ray_caster_gives(paper_world: World) -> None:
+    from importlib import resources
+
+    from viewatlas.testing.heavy_change_checks import PAPER_SAMPLES, cast_samples
+
+    shipped = resources.files("viewatlas.testing").joinpath(PAPER_SAMPLES)
+    with shipped.open("rb") as stream, np.load(stream) as arrays:
+        fresh = cast_samples(paper_world)
+        for name in ("flow", "nearby"):
+            assert arrays[name].shape == fresh[name].shape
+            np.testing.assert_allclose(arrays[name], fresh[name], rtol=1e-5)
+    # a kit given the world casts the same views itself
+    assert [c.symbols for c in HeavyChangeKit(world=paper_world).codes] == [
+        c.symbols for c in HeavyChangeKit().codes
+    ]
+
+
+def test_checking_a_heavy_change_test_loads_no_ray_caster() -> None:
+    code = (
+        "import sys\n"
+        "from viewatlas.testing import check_plugin\n"
+        "assert check_plugin('levenshtein').ok\n"
+        "print(sorted(m for m in ('open3d', 'matplotlib') if m in sys.modules))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

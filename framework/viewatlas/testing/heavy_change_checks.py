@@ -22,8 +22,10 @@ import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
 from types import MappingProxyType
-from typing import Any, ClassVar, cast
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,8 +34,11 @@ from rapidfuzz.distance import Levenshtein
 from viewatlas.core.contracts import Code, HeavyChange, View
 from viewatlas.testing.building import build, component_context
 from viewatlas.testing.checks import ConformanceError, SlotCheck
-from viewatlas.testing.kit import Checked, Kit
+from viewatlas.testing.kit import Checked, Kit, paper_world
 from viewatlas.testing.samples import bearings_of, copy_code, range_views
+
+if TYPE_CHECKING:
+    from viewatlas.world.world import World
 
 BATCH = 120
 """How many codes :func:`check_heavy_change_many_matches_single` passes to ``compare_many``."""
@@ -48,6 +53,47 @@ DEFAULT_ENCODER_OPTIONS: Mapping[str, object] = MappingProxyType({"outline_point
 geometry (as ``overlap`` does) are checked too, on the laser-log configuration's outline."""
 STEP = (0.4, math.radians(1.5))
 """A small command of the kit's flow: forward distance (world units) and turn (radians)."""
+NEARBY = 120
+"""How many views of nearly the flow's places are cast once (:meth:`HeavyChangeKit.perturbed`
+draws from them): at the flow's poses jittered by 0.3 units and 1 degree."""
+PAPER_SAMPLES = "data/paper_views.npz"
+"""The ranges of the paper world's flow and nearby views, cast once with the real ray caster
+and shipped (:func:`write_paper_samples`), so that checking a heavy-change test on the
+default world loads no ray caster."""
+
+
+def flow_poses(world: World) -> NDArray[np.float64]:
+    """Five poses from the robot's start in ``world``, one small command (:data:`STEP`)
+    apart."""
+    start = world.robot.start
+    headings = start.heading + STEP[1] * np.arange(5)
+    steps = np.zeros((5, 2))
+    steps[1:] = STEP[0] * np.column_stack([np.cos(headings[:-1]), np.sin(headings[:-1])])
+    xy = np.array([start.x, start.y]) + np.cumsum(steps, axis=0)
+    return np.column_stack([xy, headings])
+
+
+def cast_samples(world: World) -> dict[str, NDArray[np.float64]]:
+    """The ranges of the kit's views in ``world``, cast with the real ray caster: ``flow``
+    at :func:`flow_poses`, and ``nearby`` (:data:`NEARBY` views at the flow's poses jittered
+    by a fixed draw)."""
+    flow = flow_poses(world)
+    rng = np.random.default_rng(2024)
+    nearby = flow[np.arange(NEARBY) % len(flow)].copy()
+    nearby[:, :2] += rng.normal(0.0, 0.3, (NEARBY, 2))
+    nearby[:, 2] += rng.normal(0.0, math.radians(1.0), NEARBY)
+    return {
+        name: np.stack([v.ranges for v in range_views(world, poses)])
+        for name, poses in (("flow", flow), ("nearby", nearby))
+    }
+
+
+def write_paper_samples(path: Path) -> Path:
+    """Write :func:`cast_samples` of the paper world to ``path`` (the shipped
+    :data:`PAPER_SAMPLES`; a test checks that it still equals a fresh cast)."""
+    samples = cast_samples(paper_world())
+    np.savez_compressed(path, flow=samples["flow"], nearby=samples["nearby"])
+    return path
 
 
 # -- the kit ---------------------------------------------------------------------------------------
@@ -91,20 +137,25 @@ class HeavyChangeKit(Kit):
         return cast("Callable[[View], Code]", built.encode)
 
     @functools.cached_property
-    def flow_poses(self) -> NDArray[np.float64]:
-        """Five poses from the robot's start, one small command (:data:`STEP`) apart."""
-        start = self.scene_world.robot.start
-        headings = start.heading + STEP[1] * np.arange(5)
-        steps = np.zeros((5, 2))
-        steps[1:] = STEP[0] * np.column_stack([np.cos(headings[:-1]), np.sin(headings[:-1])])
-        xy = np.array([start.x, start.y]) + np.cumsum(steps, axis=0)
-        return np.column_stack([xy, headings])
+    def _ranges(self) -> dict[str, NDArray[np.float64]]:
+        if self.world is not None:
+            return cast_samples(self.world)
+        shipped = resources.files("viewatlas.testing").joinpath(PAPER_SAMPLES)
+        with shipped.open("rb") as stream, np.load(stream) as arrays:
+            return {name: np.array(arrays[name]) for name in ("flow", "nearby")}
+
+    def _views(self, name: str, *, compass: bool) -> list[View]:
+        bearings, max_range = bearings_of(), self._blank.max_range
+        return [
+            View(np.array(row), bearings, max_range, "inf", compass=0.1 * i if compass else None)
+            for i, row in enumerate(self._ranges[name])
+        ]
 
     @property
     def codes(self) -> tuple[Code, ...]:
         """The kit's codes: a flow of views one small command apart, then special cases.
 
-        The flow is cast at :attr:`flow_poses`. Then: a view where every beam is a no-return,
+        The flow is cast at :func:`flow_poses`. Then: a view where every beam is a no-return,
         a view of three beams, a full-circle view of a square room, and the near and far
         blocks of :attr:`blocks`. Each call gives fresh copies, so that a test that changes
         the codes it compares cannot change what the next check is given.
@@ -120,7 +171,7 @@ class HeavyChangeKit(Kit):
 
     @functools.cached_property
     def _codes(self) -> tuple[Code, ...]:
-        views = range_views(self.scene_world, self.flow_poses)
+        views = self._views("flow", compass=True)
         three = View(np.array([3.0, 7.0, 3.5]), bearings_of(3, 60.0), 10.0)
         full = np.linspace(-math.pi, math.pi, 360, endpoint=False)
         full.flags.writeable = False
@@ -140,16 +191,18 @@ class HeavyChangeKit(Kit):
         return empty, near, far
 
     def perturbed(self, count: int, seed: int) -> list[Code]:
-        """``count`` codes of views cast near the flow's poses (seeded jitter of 0.3 units
-        and 1 degree), their ranges scaled by up to 3 %: what a test sees from nearly the
-        same place."""
+        """``count`` codes of views from nearly the flow's places (drawn, seeded, from the
+        :data:`NEARBY` views), their ranges scaled by up to 3 %: what a test sees from nearly
+        the same place."""
         rng = np.random.default_rng(seed)
-        flow = self.flow_poses
-        poses = flow[np.arange(count) % len(flow)].copy()
-        poses[:, :2] += rng.normal(0.0, 0.3, (count, 2))
-        poses[:, 2] += rng.normal(0.0, math.radians(1.0), count)
-        views = range_views(self.scene_world, poses)
-        scaled = [View(v.ranges * rng.uniform(0.97, 1.03), v.bearings, v.max_range) for v in views]
+        nearby = self._views("nearby", compass=False)
+        picks = rng.choice(len(nearby), size=count, replace=count > len(nearby))
+        scaled = [
+            View(
+                nearby[k].ranges * rng.uniform(0.97, 1.03), nearby[k].bearings, nearby[k].max_range
+            )
+            for k in picks
+        ]
         return self._encoded(scaled)
 
     @functools.cached_property
@@ -582,9 +635,12 @@ __all__ = [
     "DEFAULT_ENCODER",
     "DEFAULT_ENCODER_OPTIONS",
     "KIT",
+    "NEARBY",
     "OPS",
+    "PAPER_SAMPLES",
     "SCORE_TOLERANCE",
     "HeavyChangeKit",
+    "cast_samples",
     "check_heavy_change_builds",
     "check_heavy_change_decision_follows_score",
     "check_heavy_change_deterministic",
@@ -594,4 +650,6 @@ __all__ = [
     "check_heavy_change_self_is_not_heavy",
     "check_heavy_change_symmetric",
     "check_heavy_change_uses_the_prescription",
+    "flow_poses",
+    "write_paper_samples",
 ]
