@@ -437,8 +437,15 @@ def _cmd_world(args: argparse.Namespace, out: TextIO) -> int:
         path = write_world(world, args.out, header)
         out.write(f"wrote {path}: {describe_world(load_world(path))}\n")
         return 0
+    from viewatlas.core.config import load_config
+    from viewatlas.core.contracts import CommandLimits
+    from viewatlas.world.drivers import check_drivable
+
     world = load_world(args.file)
-    out.write(f"{args.file}: valid: {describe_world(world)}\n")
+    robot = load_config().data["robot"]
+    limits = CommandLimits.for_world(world.size, robot["max_turn_deg"], robot["max_move_fraction"])
+    check_drivable(world, limits, where=str(args.file))
+    out.write(f"{args.file}: valid, every route drivable: {describe_world(world)}\n")
     return 0
 
 

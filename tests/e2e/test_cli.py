@@ -123,6 +123,27 @@ def test_world_random_then_check(tmp_path: Path) -> None:
     assert result.returncode == 2 and str(bad) in result.stderr and "Traceback" not in result.stderr
 
 
+def test_world_check_drives_every_route_and_a_corner_with_an_obstacle_in_it_passes(
+    tmp_path: Path,
+) -> None:
+    # An L-shaped obstacle inside the first corner: the corner's wide arc would cut through
+    # it, so the loop driver turns there on a tighter arc (tests/unit/world/test_drivers.py
+    # checks the sentence of a route that cannot be driven).
+    corner = tmp_path / "corner.toml"
+    corner.write_text(
+        'name = "corner"\nsize = 100.0\n[robot]\nstart = [50.0, 12.0, 0.0]\nradius = 1.5\n'
+        "[[obstacles]]\npolygon = [[76.0, 20.0], [81.0, 20.0], [81.0, 30.0], [78.5, 30.0], "
+        "[78.5, 22.5], [76.0, 22.5]]\n"
+        '[[routes]]\nname = "loop"\nclosed = true\n'
+        "points = [[50.0, 12.0], [85.0, 15.0], [88.0, 80.0], [15.0, 85.0], [12.0, 15.0]]\n"
+    )
+    result = run("world", "check", str(corner))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "valid, every route drivable" in result.stdout
+    learnt = run("drive", "--world", str(corner), "--laps", "1", "--out", str(tmp_path / "d"))
+    assert learnt.returncode == 0, learnt.stderr
+
+
 def test_check_plugin_passes_on_the_default_sensor_and_fails_on_unknown() -> None:
     result = run("check-plugin", "range1d")
     assert result.returncode == 0, result.stdout + result.stderr

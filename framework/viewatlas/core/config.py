@@ -291,6 +291,9 @@ def _type_word(value: Any) -> str:
 DRIVERS = ("loop", "random", "script")
 """The drivers ``driver.use`` may name."""
 
+DIRECTIONS = ("forward", "reverse", "both")
+"""The ways ``driver.direction`` lets the loop driver go round a route."""
+
 
 class _Rules(BaseModel):
     """The rules a framework table's values follow (their types are the defaults')."""
@@ -309,6 +312,7 @@ class _CompassRules(_Rules):
 
 class _DriverRules(_Rules):
     use: Annotated[str, one_of(DRIVERS)]
+    direction: Annotated[str, one_of(DIRECTIONS)]
     laps: Annotated[int, integer(0)]
     steps: Annotated[int, integer(0)]
 

@@ -21,9 +21,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from viewatlas.core.config import DEFAULT_SOURCE, SET_SOURCE, Config
+from viewatlas.core.config import DEFAULT_SOURCE, DIRECTIONS, SET_SOURCE, Config
 from viewatlas.core.contracts import Command, CommandLimits
-from viewatlas.core.errors import CommandError, ConfigError
+from viewatlas.core.errors import CommandError, ConfigError, WorldError
 from viewatlas.core.files import read_text
 from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.seeding import rng_for
@@ -68,7 +68,10 @@ class LoopDriver:
     A closed route returns from its last point to its first. An open route is driven there and
     back: first to last, then back through the points to the first. A lap is completed each
     time the robot gets back to the first point after visiting all the others; the robot
-    normally starts at or near the first point.
+    normally starts at or near the first point. ``direction`` says which way round: the
+    route's order (``"forward"``), the other way (``"reverse"``: first point, then the last,
+    back to the second), or ``"both"``: forward and reverse lap by lap, turning round at the
+    first point, so that every leg is driven both ways.
 
     Args:
         route: the route to follow.
@@ -78,6 +81,7 @@ class LoopDriver:
         simulator: the simulator, to tell a blocked route from a slow one.
         corner_speed: the fraction of the largest move driven while turning at the turn limit;
             it sets the corner radius (smaller: tighter corners and more commands a lap).
+        direction: ``"forward"``, ``"reverse"`` or ``"both"`` (alternate lap by lap).
 
     Attributes:
         laps_done: the laps completed so far.
@@ -100,7 +104,10 @@ class LoopDriver:
         steps: int = 0,
         simulator: Simulator,
         corner_speed: float = 0.65,
+        direction: str = "forward",
     ) -> None:
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {', '.join(DIRECTIONS)}, not {direction!r}")
         if laps < 0 or steps < 0:
             raise ValueError(f"laps and steps must be >= 0, not {laps} and {steps}")
         if not 0.0 < corner_speed <= 1.0:
@@ -118,15 +125,27 @@ class LoopDriver:
         self.simulator = simulator
         self.laps_done = 0
         self.commands_issued = 0
-        # The driving order as indices into the route's points: an open route there and back.
+        # The driving orders as indices into the route's points: an open route there and
+        # back; the reverse order starts at the same first point and goes the other way.
         n = points.shape[0]
-        order = list(range(n)) if route.closed else [*range(n), *range(n - 2, 0, -1)]
-        self._order = order
-        self._points: list[tuple[float, float]] = [
-            (float(points[i, 0]), float(points[i, 1])) for i in order
-        ]
+        forward = list(range(n)) if route.closed else [*range(n), *range(n - 2, 0, -1)]
+        backward = [forward[0], *reversed(forward[1:])]
+        self.direction = direction
+        self._orders = [backward, forward] if direction == "reverse" else [forward, backward]
         self.corner_radius = corner_speed * limits.max_move / limits.max_turn
-        self._reach = self._reach_radii(self._points, self.corner_radius, limits.max_move)
+        self._ways = [
+            (order, [(float(points[i, 0]), float(points[i, 1])) for i in order])
+            for order in self._orders
+        ]
+        self._reaches = [
+            self._clear_reaches(
+                way_points, self._reach_radii(way_points, self.corner_radius, limits.max_move)
+            )
+            for _, way_points in self._ways
+        ]
+        self._way = 0
+        self._order, self._points = self._ways[0]
+        self._reach = self._reaches[0]
         self._target = 0
         self._visited: set[int] = set()
         self._started = False
@@ -161,6 +180,48 @@ class LoopDriver:
             fillet = min(radius * math.tan(phi / 2.0), math.sqrt(2.0) * radius * math.cos(phi / 2))
             reach.append(max(min_reach, min(fillet, 0.5 * leg_in, 0.5 * leg_out)))
         return reach
+
+    def _clear_reaches(self, points: list[tuple[float, float]], reach: list[float]) -> list[float]:
+        """Shrink the reach of each corner whose arc would pass near an obstacle.
+
+        The robot leaves a leg at the reach radius and drives a fillet tangent to both legs;
+        a larger reach is a wider arc that cuts further into the corner. Where the arc comes
+        within two robot radii of a wall or an obstacle (an obstacle standing in the corner,
+        a non-convex one reaching into it), the reach shrinks (down to one largest move), so
+        that the robot drives nearer the corner and turns there on a tighter arc: moving
+        less per command while turning, as the command limits allow.
+        """
+        margin = 2.0 * self.simulator.radius
+        clear: list[float] = []
+        for k, r in enumerate(reach):
+            while r > self.limits.max_move and not self._arc_is_clear(points, k, r, margin):
+                r = max(self.limits.max_move, 0.6 * r)
+            clear.append(r)
+        return clear
+
+    def _arc_is_clear(
+        self, points: list[tuple[float, float]], k: int, reach: float, margin: float
+    ) -> bool:
+        """Whether the fillet of corner ``k`` with tangent length ``reach`` keeps ``margin``
+        from every wall and obstacle."""
+        n = len(points)
+        a, b, c = (np.array(points[i % n], dtype=np.float64) for i in (k - 1, k, k + 1))
+        u_in, u_out = b - a, c - b
+        if not (np.hypot(*u_in) and np.hypot(*u_out)):
+            return True
+        u_in, u_out = u_in / np.hypot(*u_in), u_out / np.hypot(*u_out)
+        turn = wrap_angle(math.atan2(u_out[1], u_out[0]) - math.atan2(u_in[1], u_in[0]))
+        start, end = b - reach * u_in, b + reach * u_out
+        if abs(turn) < 1e-6 or abs(abs(turn) - math.pi) < 1e-6:
+            samples = np.linspace(start, end, 12)
+        else:
+            rho = reach / math.tan(0.5 * abs(turn))
+            side = math.copysign(1.0, turn)
+            centre = start + rho * side * np.array([-u_in[1], u_in[0]])
+            a0 = math.atan2(*(start - centre)[::-1])
+            angles = a0 + side * np.linspace(0.0, abs(turn), 12)
+            samples = centre + rho * np.column_stack([np.cos(angles), np.sin(angles)])
+        return bool((self.simulator.clearance(samples) >= margin).all())
 
     @property
     def target(self) -> tuple[float, float]:
@@ -206,12 +267,20 @@ class LoopDriver:
                 if set(range(1, m)) <= self._visited and self._commands_since_lap > 0:
                     self.laps_done += 1
                     self._commands_since_lap = 0
+                    if self.direction == "both":
+                        self._turn_round()
                 self._visited = {0}
             else:
                 self._visited.add(self._target)
             self._target = (self._target + 1) % m
             self._best = math.inf
             self._no_progress = 0
+
+    def _turn_round(self) -> None:
+        """Drive the next lap the other way round (``direction = "both"``)."""
+        self._way = 1 - self._way
+        self._order, self._points = self._ways[self._way]
+        self._reach = self._reaches[self._way]
 
     def _finished(self) -> bool:
         if self.steps > 0:
@@ -480,6 +549,30 @@ def parse_script(lines: Iterable[str], limits: CommandLimits, source: str) -> li
 # the factory
 
 
+def check_drivable(world: World, limits: CommandLimits, *, where: str) -> None:
+    """Drive every route of ``world`` once each way round with the loop driver, from its
+    first point toward its second, to show that it can be driven.
+
+    Raises:
+        WorldError: a route cannot be driven with ``limits`` (one sentence naming the route,
+            the leading point the robot could not reach, and where it was stuck), or its
+            first point is not a free place for the robot.
+    """
+    for route in world.routes:
+        (x0, y0), (x1, y1) = route.points[0], route.points[1]
+        simulator = Simulator(world, limits)
+        try:
+            simulator.reset(Pose(x0, y0, math.atan2(y1 - y0, x1 - x0)))
+            driver = LoopDriver(route, limits, laps=2, simulator=simulator, direction="both")
+            while (command := driver.next_command(simulator.pose)) is not None:
+                simulator.apply(command)
+        except (CommandError, WorldError) as exc:
+            raise WorldError(
+                f"{where}: {str(exc).rstrip('.')} (every route is driven once each way round, "
+                f"with the command limits of a run)."
+            ) from None
+
+
 def make_driver(
     config: Config, world: World, simulator: Simulator, limits: CommandLimits
 ) -> Driver:
@@ -506,7 +599,14 @@ def make_driver(
                 "the loop driver has nothing to drive."
             )
         route = world.route(table["route"])
-        return LoopDriver(route, limits, laps=laps, steps=steps, simulator=simulator)
+        return LoopDriver(
+            route,
+            limits,
+            laps=laps,
+            steps=steps,
+            simulator=simulator,
+            direction=str(table["direction"]),
+        )
     if use == "random":
         rng = rng_for(config.seed, "driver", "random")
         return RandomDriver(limits, simulator, rng, steps=steps or DEFAULT_RANDOM_STEPS)

@@ -499,7 +499,7 @@ def _simple_outline(points: NDArray[np.float64], eps: float, pixel: float) -> ND
     curve = points.astype(np.float32).reshape(-1, 1, 2)
     while eps >= 0.25 * pixel:
         approx = cv2.approxPolyDP(curve, eps, True).reshape(-1, 2).astype(np.float64)
-        if len(approx) >= 3 and _crossing_edges(approx) is None:
+        if len(approx) >= 3 and crossing_edges(approx) is None:
             return approx
         eps *= 0.5
     if len(points) >= 3:
@@ -572,7 +572,7 @@ def _check_polygon(polygon: NDArray[np.float64], size: float, label: str, name: 
             f"{label}: {name}.polygon vertex {k} ({x:g}, {y:g}) is outside the workspace "
             f"[0, {size:g}] x [0, {size:g}]."
         )
-    crossing = _crossing_edges(polygon)
+    crossing = crossing_edges(polygon)
     if crossing is not None:
         a, b = crossing
         raise WorldError(
@@ -696,7 +696,7 @@ def _cross(
     return result
 
 
-def _crossing_edges(polygon: NDArray[np.float64]) -> tuple[int, int] | None:
+def crossing_edges(polygon: NDArray[np.float64]) -> tuple[int, int] | None:
     """The first pair of non-adjacent edges that properly cross, or ``None`` for a simple one.
 
     Edge ``i`` runs from vertex ``i`` to vertex ``i + 1``. Every pair is tested at once.

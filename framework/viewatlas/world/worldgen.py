@@ -31,6 +31,7 @@ from viewatlas.world.world import (
     Robot,
     Route,
     World,
+    crossing_edges,
     segment_distances,
     validate_world,
 )
@@ -173,6 +174,8 @@ def _fits(
     if polygon.min() < gap or polygon.max() > size - gap:
         return False
     if len(polygon) < 3 or abs(signed_area(polygon)) < (2.0 * radius) ** 2:
+        return False
+    if crossing_edges(polygon) is not None:  # a star whose angles leave a gap of half a turn
         return False
     if polygon_contains(polygon, starts).any():
         return False

@@ -3,6 +3,7 @@ collision-free determinism, the script format and its errors, and make_driver's 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -20,6 +21,7 @@ from viewatlas.world.drivers import (
     LoopDriver,
     RandomDriver,
     ScriptDriver,
+    check_drivable,
     make_driver,
 )
 from viewatlas.world.events import StepDone
@@ -132,6 +134,83 @@ def test_repeated_laps_are_almost_identical(world: World) -> None:
             )
             gap = np.hypot(*(a + t[:, None] * (b - a) - p).T).min()
             assert gap < 0.25, (done.step, gap)
+
+
+def _order_of_passing(xy: np.ndarray, points: tuple[tuple[float, float], ...]) -> list[int]:
+    """The leading points in the order the drive comes nearest to each (its closest step)."""
+    nearest = [int(np.hypot(xy[:, 0] - x, xy[:, 1] - y).argmin()) for x, y in points]
+    return sorted(range(len(points)), key=lambda k: nearest[k])
+
+
+@pytest.mark.parametrize(
+    ("direction", "orders"),
+    [
+        ("forward", [[1, 2, 3, 4], [1, 2, 3, 4], [1, 2, 3, 4]]),
+        ("reverse", [[4, 3, 2, 1], [4, 3, 2, 1], [4, 3, 2, 1]]),
+        ("both", [[1, 2, 3, 4], [4, 3, 2, 1], [1, 2, 3, 4]]),
+    ],
+)
+def test_the_loop_driver_goes_round_the_way_it_is_told(
+    world: World, direction: str, orders: list[list[int]]
+) -> None:
+    sim = Simulator(world, LIMITS)
+    driver = LoopDriver(world.route("loop"), LIMITS, laps=3, simulator=sim, direction=direction)
+    laps = lap_slices(drive(sim, driver))
+    assert driver.laps_done == 3 and len(laps) == 3
+    for lap, order in zip(laps, orders, strict=True):
+        xy = np.array([(d.pose.x, d.pose.y) for d in lap])
+        assert _order_of_passing(xy, LOOP_POINTS[1:]) == [k - 1 for k in order]
+        end = lap[-1].pose
+        assert math.hypot(end.x - 50.0, end.y - 12.0) < 6.0  # each lap ends at the first point
+    assert not any(done.shortened for lap in laps for done in lap)
+
+
+def test_make_driver_reads_the_direction_and_refuses_an_unknown_one(world: World) -> None:
+    sim = Simulator(world, LIMITS)
+    driver = make_driver(load_config(None, ["driver.direction=both"]), world, sim, LIMITS)
+    assert isinstance(driver, LoopDriver) and driver.direction == "both"
+    with pytest.raises(ConfigError, match=r"'driver\.direction' given with --set must be one of"):
+        load_config(None, ["driver.direction=backwards"])
+
+
+def corner_world(obstacle: list[tuple[float, float]]) -> World:
+    """The drivers' world with one more obstacle."""
+    world = make_world()
+    return dataclasses.replace(world, obstacles=(*world.obstacles, polygon(obstacle)))
+
+
+# An L-shaped obstacle standing inside the loop's first corner, 6 units from both legs: the
+# corner's wide arc (radius about 28) would cut through it.
+CORNER_L = [(76.0, 20.0), (81.0, 20.0), (81.0, 30.0), (78.5, 30.0), (78.5, 22.5), (76.0, 22.5)]
+
+
+def test_a_corner_with_an_obstacle_in_it_is_driven_on_a_tighter_arc() -> None:
+    world = corner_world(CORNER_L)
+    sim = Simulator(world, LIMITS)
+    driver = LoopDriver(world.route("loop"), LIMITS, laps=2, simulator=sim, direction="both")
+    steps = drive(sim, driver)
+    assert driver.laps_done == 2
+    assert not any(done.shortened for done, _ in steps)  # it never touched the obstacle
+    plain = make_world()
+    open_corner = LoopDriver(
+        plain.route("loop"), LIMITS, laps=1, simulator=Simulator(plain, LIMITS)
+    )
+    assert driver._reaches[0][1] < 0.5 * open_corner._reaches[0][1]  # the tighter arc
+    assert driver._reaches[0][2:] == open_corner._reaches[0][2:]  # the other corners as before
+
+
+def test_check_drivable_drives_every_route_both_ways_and_names_the_one_that_fails() -> None:
+    world = corner_world(CORNER_L)
+    with pytest.raises(WorldError) as caught:
+        check_drivable(world, LIMITS, where="corner.toml")
+    message = str(caught.value)
+    assert message.startswith("corner.toml: route 'blocked' cannot be driven: the robot made no")
+    assert message.endswith(
+        "(every route is driven once each way round, with the command limits of a run)."
+    )
+    assert "\n" not in message
+    drivable = dataclasses.replace(world, routes=(world.route("loop"),))
+    check_drivable(drivable, LIMITS, where="corner.toml")  # the loop alone passes
 
 
 def test_the_loop_driver_stops_after_steps_when_steps_are_given(world: World) -> None:

@@ -300,10 +300,10 @@ def test_validate_world_checks_worlds_built_in_code(box_world: World) -> None:
 def test_self_intersection_test_sees_any_pair_of_edges() -> None:
     t = np.linspace(0.0, 2.0 * math.pi, 40, endpoint=False)
     star = np.column_stack([np.cos(t), np.sin(t)]) * np.where(np.arange(40) % 2, 1.0, 0.5)[:, None]
-    assert world_module._crossing_edges(star) is None
+    assert world_module.crossing_edges(star) is None
     crossed = star.copy()
     crossed[[7, 23]] = crossed[[23, 7]]  # two far-apart vertices swapped
-    assert world_module._crossing_edges(crossed) is not None
+    assert world_module.crossing_edges(crossed) is not None
 
 
 # ------------------------------------------------------------------------------ random worlds
@@ -399,3 +399,13 @@ def test_docs_list_the_shipped_worlds() -> None:
 def test_docstring_examples_run(module: object) -> None:
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)  # type: ignore[arg-type]
     assert result.attempted > 0 and result.failed == 0
+
+
+@pytest.mark.parametrize("seed", [30, 79, 84, 97])
+def test_a_random_world_never_holds_a_star_obstacle_that_crosses_itself(seed: int) -> None:
+    # These seeds drew star-shaped obstacles whose angles left a gap of half a turn, which
+    # crossed themselves, and `viewatlas world random` failed on its own world.
+    from viewatlas.world.worldgen import random_world
+
+    world = random_world(seed)
+    assert all(world_module.crossing_edges(p) is None for p in world.obstacles)
