@@ -123,3 +123,15 @@ def test_a_bad_model_is_one_sentence_and_is_left_untouched(
     assert "Traceback" not in result.stderr and message in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert (tmp_path / "model.json").read_text() == content
+
+
+def test_an_atlas_learnt_in_reverse_is_measured_on_a_reverse_lap(tmp_path: Path) -> None:
+    out = tmp_path / "reverse"
+    argv = ["learn", "--out", str(out), "--quiet", "--laps", "3", "--set", "observers.use=[]"]
+    argv += ["--set", "training.pairs=1500", "--set", "training.held_out=100"]
+    assert main([*argv, "--set", "driver.direction=reverse"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    # a forward frozen lap would be localised almost nowhere in a reverse atlas
+    assert report["localization_accuracy"] > 0.6  # 0.86 here; 0.007 on a forward lap
+    config = (out / "config.toml").read_text()
+    assert 'direction = "reverse"' in config

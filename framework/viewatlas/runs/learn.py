@@ -288,14 +288,17 @@ class LearnRun(Job):
 
     def localise(self) -> None:
         """Stage "evaluation": one more lap (or LOCALISATION_STEPS steps) with the atlas
-        frozen."""
+        frozen, driven the way round it was learnt (one lap each way for ``both``)."""
         if not self.config.data["evaluation"]["localisation_lap"]:
             return
         limits, simulator = self.session.limits, self.session.simulator
         driver: Driver
         if self.config.data["driver"]["use"] == "loop":
+            # The way the atlas was learnt: one lap, or one each way round when it holds both.
             route = self.world.route(self.config.data["driver"]["route"])
-            driver = LoopDriver(route, limits, laps=1, simulator=simulator)
+            direction = str(self.config.data["driver"]["direction"])
+            laps = 2 if direction == "both" else 1
+            driver = LoopDriver(route, limits, laps=laps, simulator=simulator, direction=direction)
         else:
             rng = rng_for(self.config.seed, "driver", "localisation")
             driver = RandomDriver(limits, simulator, rng, steps=LOCALISATION_STEPS)
