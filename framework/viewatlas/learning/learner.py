@@ -72,6 +72,9 @@ class LearnerOptions:
             (``previous+entry``), or also CN's anchor, its first RV (``previous+anchor``): the
             last two keep a neighbourhood local, the anchor also across visits.
         tr_hops: TR tries the RVs of CN within this many view-graph hops of CRV (CRV first).
+        tr_wide: when none of those reaches CV, TR also tries CN's other RVs before CV's
+            predecessor joins CN as a new RV: a flow that comes back into CN by another way
+            (the same turn in place, lap after lap) finds the RVs of its earlier visits.
         loop_candidates: how many of the best non-heavy loop-closure candidates are tried
             with TR, best score first.
         closure_max_score: a loop-closure candidate's THC score must also be at most this
@@ -111,6 +114,7 @@ class LearnerOptions:
 
     hc_reference: Annotated[str, one_of(HC_REFERENCES)] = "previous+anchor"
     tr_hops: Annotated[int, integer(0)] = 2
+    tr_wide: bool = False
     loop_candidates: Annotated[int, integer(1)] = 5
     closure_max_score: float = 1.0
     closure_min_matches: int = 3
@@ -418,7 +422,12 @@ class Learner:
 
     def _no_heavy_change(self, code: Code) -> str:
         assert self.cn is not None and self.crv is not None
-        found = self._reaching(self._local_views(), code)
+        local = self._local_views()
+        found = self._reaching(local, code)
+        if found is None and self.options.tr_wide:
+            near = set(local)
+            rest = [v for v in self.atlas.neighbourhood(self.cn).views if v not in near]
+            found = self._reaching(rest, code)
         if found is not None:
             self._move_crv(found)
             return "stay"
