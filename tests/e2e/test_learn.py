@@ -135,3 +135,19 @@ def test_an_atlas_learnt_in_reverse_is_measured_on_a_reverse_lap(tmp_path: Path)
     assert report["localization_accuracy"] > 0.6  # 0.86 here; 0.007 on a forward lap
     config = (out / "config.toml").read_text()
     assert 'direction = "reverse"' in config
+
+
+def test_tr_wide_finds_again_the_rvs_of_an_earlier_turn_in_place(tmp_path: Path) -> None:
+    # driver.direction = both turns round in place at the first point every lap; TR among
+    # CRV's neighbours alone never finds the RVs of the turn two laps before.
+    added = {}
+    for wide in (False, True):
+        out = tmp_path / f"wide-{wide}"
+        argv = ["learn", "--out", str(out), "--quiet", "--laps", "4", "--set", "observers.use=[]"]
+        argv += ["--set", "training.pairs=1500", "--set", "training.held_out=100"]
+        argv += ["--set", "driver.direction=both", "--set", f"learner.tr_wide={str(wide).lower()}"]
+        argv += ["--set", "evaluation.localisation_lap=false"]
+        assert main(argv) == 0
+        views = [int(r["views"]) for r in csv.DictReader((out / "stats.csv").open())]
+        added[wide] = views[3] - views[2]  # the RVs the fourth lap added
+    assert added[True] < 0.5 * added[False], added
