@@ -244,6 +244,13 @@ def test_navigate_reaches_goals_and_reports(
     assert 0.0 < report["spl"] <= report["success_rate"]
     assert (out / "routes.png").stat().st_size > 10_000
     assert list(report["stage_seconds"]) == ["navigation", "images"]
+    causes = report["causes"]
+    assert set(causes) == {"reached", "no-route", "arrived-elsewhere", "lost", "drifted"}
+    assert sum(causes.values()) == 12 and causes["reached"] == report["successes"]
+    assert [t["cause"] == "reached" for t in report["trials_detail"]] == [
+        t["success"] for t in report["trials_detail"]
+    ]
+    assert "visibility graph" in report["spl_reference"]
     assert json.loads((out / "run.json").read_text())["seed"] == 3
 
 

@@ -55,6 +55,28 @@ MAX_DRAWS = 100
 DRAWN_TRIALS = 12
 """How many trials ``routes.png`` draws."""
 
+CAUSES = {
+    "reached": "the robot arrived at the goal",
+    "no-route": "G has no route from the start to the goal",
+    "arrived-elsewhere": "the navigator said it had arrived, away from the goal (an arrival "
+    "its views did not confirm)",
+    "lost": "the budget ran out while the navigator had lost track for most of the steps",
+    "drifted": "the budget ran out while the navigator was tracking: the replayed commands "
+    "drifted off the route or made no progress",
+}
+"""The causes a trial ends with, for ``report.json``'s ``causes``."""
+
+
+def cause_of(success: bool, route: int | None, arrived: bool, steps: int, lost: int) -> str:
+    """Why a trial ended as it did: one of :data:`CAUSES`."""
+    if success:
+        return "reached"
+    if route is None:
+        return "no-route"
+    if arrived:
+        return "arrived-elsewhere"
+    return "lost" if 2 * lost > steps else "drifted"
+
 
 @dataclass(frozen=True)
 class Trial:
@@ -73,6 +95,8 @@ class Trial:
     replans: int
     lost_steps: int
     stuck_steps: int
+    cause: str = "reached"
+    """Why the trial ended as it did (:data:`CAUSES`)."""
 
 
 class NavigationRun(Job):
@@ -246,6 +270,7 @@ class NavigationRun(Job):
             replans=navigator.replans,
             lost_steps=navigator.lost_steps,
             stuck_steps=stuck,
+            cause=cause_of(success, route_commands, navigator.arrived, steps, navigator.lost_steps),
         )
 
     def run_trials(self) -> list[Trial]:
@@ -289,6 +314,12 @@ class NavigationRun(Job):
                 "heading_deg": math.degrees(self.thresholds.heading),
             },
             "budget_factor": BUDGET_FACTOR,
+            "spl_reference": (
+                "the shortest collision-free path of the robot's disc from the start position to "
+                "the nearest position of a goal RV, on the visibility graph of the world's free "
+                "space (truth/geodesic.py)"
+            ),
+            "causes": {c: sum(t.cause == c for t in results) for c in CAUSES},
             "navigation": self.navigation,
             "seconds": self.seconds,
             "trials_detail": [asdict(t) for t in results],
