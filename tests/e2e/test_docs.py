@@ -75,14 +75,14 @@ def test_every_documented_config_snippet_loads(doc: Path, tmp_path: Path) -> Non
                 or spec.models
                 or any(w.endswith(".toml") for w in spec.worlds if isinstance(w, str))
             ):
-                assert plan(spec, path, tmp_path / "out")
+                assert plan(spec, path)
             continue
         resolved_config(load_config(path), host)
 
 
 @pytest.mark.parametrize("spec", sorted((ROOT / "docs" / "sweeps").glob("*.toml")), ids=str)
 def test_every_shipped_sweep_spec_makes_its_cells(spec: Path, tmp_path: Path) -> None:
-    cells = plan(load_spec(spec), spec, tmp_path)
+    cells = plan(load_spec(spec), spec)
     assert len(cells) == len({c.name for c in cells}) > 1
 
 

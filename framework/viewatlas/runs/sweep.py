@@ -28,7 +28,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import hashlib
-import io
 import json
 import math
 import os
@@ -41,7 +40,7 @@ import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar
+from typing import IO, TYPE_CHECKING, Annotated, Any, ClassVar, Literal, TypeVar
 
 import tomli_w
 from pydantic import BeforeValidator, Field
@@ -318,17 +317,16 @@ _RESERVED = {"out", "quiet", "resume"}
 class _Planner:
     """Turns a spec into its cells."""
 
-    def __init__(self, spec: Spec, base: Path, work: Path) -> None:
+    def __init__(self, spec: Spec, base: Path) -> None:
         self.spec = spec
         self.base = base
-        self.work = work
         for key in spec.args:
             if key.replace("-", "_") in _RESERVED:
                 raise UserError(
                     f"sweep spec: args.{key} is set by the sweep itself (each cell writes "
                     f"into its own folder, quietly); remove it."
                 )
-            if key in ("seed", "world", "driver", "set") and key in self._axis_names():
+            if key in self._axis_names():
                 raise UserError(f"sweep spec: args.{key} is also an axis; keep one of them.")
 
     def _axis_names(self) -> set[str]:
@@ -408,7 +406,7 @@ class _Planner:
         if spec.cells:
             by_name = {g.name: g for g in grids}
             for k, entry in enumerate(spec.cells):
-                grid = by_name.get(entry.grid or "default") if entry.grid or spec.grid else None
+                grid = None if entry.grid is None else by_name.get(entry.grid)
                 if entry.grid is not None and grid is None:
                     raise UserError(
                         f"sweep spec: cells[{k}].grid {entry.grid!r} names no [[grid]] entry."
@@ -505,10 +503,8 @@ class _Planner:
             except ConfigError as exc:
                 raise UserError(f"sweep spec: grid {grid.name!r}: {exc}") from None
             argv += ["--set", item]
-        name = "-".join(
-            _safe(str(v)) for k, v in axes.items() if k != "grid" or len(axes) == 1 or v
-        )
-        return Cell(name or "cell", axes, tuple(argv), inputs, tuple(reads))
+        name = "-".join(_safe(str(v)) for v in axes.values())
+        return Cell(name, axes, tuple(argv), inputs, tuple(reads))
 
 
 def _or_none(axis: Sequence[_V]) -> list[_V | None]:
@@ -521,14 +517,14 @@ def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
 
 
-def plan(spec: Spec, spec_path: Path, out: Path) -> list[Cell]:
-    """The cells of ``spec`` (read from ``spec_path``), whose outputs go under ``out``.
+def plan(spec: Spec, spec_path: Path) -> list[Cell]:
+    """The cells of ``spec``, read from ``spec_path`` (its paths are relative to its folder).
 
     Raises:
         UserError: an axis names a file that does not exist, a world that is neither embedded
             nor a file, or the spec makes no cell or two cells of the same name.
     """
-    return _Planner(spec, spec_path.resolve().parent, out).cells()
+    return _Planner(spec, spec_path.resolve().parent).cells()
 
 
 # -- one cell, on a worker -----------------------------------------------------------------------
@@ -555,7 +551,6 @@ def run_cell(argv: Sequence[str], inputs: Mapping[str, str]) -> dict[str, Any]:
             capture_output=True,
             text=True,
             check=False,
-            env={**os.environ, "PYTHONHASHSEED": "0"},
         )
         seconds = time.perf_counter() - started
         files = {
@@ -621,7 +616,7 @@ class Sweep:
         self.spec_path = spec_path
         self.spec = load_spec(spec_path)
         self.out = out
-        self.cells = plan(self.spec, spec_path, out)
+        self.cells = plan(self.spec, spec_path)
         self.workers = workers or os.cpu_count() or 1
         self.scheduler = scheduler
         self.progress = progress
@@ -919,9 +914,7 @@ def summarise(rows: Iterable[Mapping[str, Any]], axes: Sequence[str]) -> list[di
     return summary
 
 
-def _write_csv(
-    stream: io.TextIOBase | Any, columns: Sequence[str], rows: Iterable[Mapping[str, Any]]
-) -> None:
+def _write_csv(stream: IO[str], columns: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
     writer = csv.DictWriter(
         stream, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n"
     )

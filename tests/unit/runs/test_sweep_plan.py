@@ -20,7 +20,7 @@ def spec_at(folder: Path, text: str) -> Path:
 
 def cells_of(folder: Path, text: str) -> list:  # type: ignore[type-arg]
     path = spec_at(folder, text)
-    return plan(load_spec(path), path, folder / "out")
+    return plan(load_spec(path), path)
 
 
 def test_the_cells_are_the_product_of_the_axes_as_command_lines(tmp_path: Path) -> None:
