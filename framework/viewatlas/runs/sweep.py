@@ -57,9 +57,6 @@ from viewatlas.core.validation import Name, Table, first_problem, kind, rule
 if TYPE_CHECKING:
     from distributed import Client
 
-JOBS = ("learn", "replay", "navigate")
-"""The jobs a sweep runs."""
-
 CELL_RECORD = "cell.json"
 """The record of a finished cell in its folder: fingerprint, status, seconds, error."""
 
@@ -935,7 +932,6 @@ def read_results(path: Path, *, timing: bool = True) -> list[dict[str, str]]:
 __all__ = [
     "CELL_RECORD",
     "HEADLINE_METRICS",
-    "JOBS",
     "TIMING_COLUMNS",
     "Cell",
     "Outcome",

@@ -366,7 +366,8 @@ SLOT_CHECKS: dict[str, list[SlotCheck]] = {slot: [] for slot in SLOTS}
 """The checks added to each slot with :func:`slot_check`, beyond those its module declares."""
 
 SLOT_CHECK_MODULES: dict[str, str] = {spec.name: spec.checks for spec in SLOT_SPECS}
-"""The module holding each slot's checks; it is imported the first time they are needed."""
+"""The module holding each slot's ``CHECKS`` and ``KIT``; it is imported the first time they
+are needed."""
 
 KNOWN_CAPABILITIES: dict[str, frozenset[str]] = {s.name: s.capabilities for s in SLOT_SPECS}
 """The capabilities the kit reads, per slot: a declared one close to these is likely a typo."""

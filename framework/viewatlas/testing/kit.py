@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from viewatlas.core.registry import Implementation
-from viewatlas.core.slots import SLOT_SPECS
 from viewatlas.testing.building import build, component_context
+from viewatlas.testing.checks import SLOT_CHECK_MODULES
 
 if TYPE_CHECKING:
     from viewatlas.world.world import World
@@ -108,10 +108,6 @@ class Kit:
         )
 
 
-KITS: dict[str, str] = {spec.name: spec.checks for spec in SLOT_SPECS}
-"""The module defining each slot's ``KIT`` and ``CHECKS``."""
-
-
 def slot_kit(slot: str, **fields: Any) -> Kit:
     """The kit of ``slot``, made with ``fields`` (``options``, ``seed``, ``world`` and the
     slot kit's own fields).
@@ -119,10 +115,11 @@ def slot_kit(slot: str, **fields: Any) -> Kit:
     Raises:
         ValueError: no slot is named ``slot``.
     """
-    if slot not in KITS:
-        raise ValueError(f"no slot named {slot!r}; the slots are: {', '.join(KITS)}")
-    kit_class: type[Kit] = importlib.import_module(KITS[slot]).KIT
+    if slot not in SLOT_CHECK_MODULES:
+        names = ", ".join(SLOT_CHECK_MODULES)
+        raise ValueError(f"no slot named {slot!r}; the slots are: {names}")
+    kit_class: type[Kit] = importlib.import_module(SLOT_CHECK_MODULES[slot]).KIT
     return kit_class(**fields)
 
 
-__all__ = ["KITS", "UNSET", "Checked", "Kit", "paper_world", "slot_kit"]
+__all__ = ["UNSET", "Checked", "Kit", "paper_world", "slot_kit"]
