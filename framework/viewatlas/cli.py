@@ -37,15 +37,20 @@ def _add_config_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+DRIVER_CHOICES = ("loop", "coverage", "random", "script")
+"""``--driver``'s choices: ``viewatlas.core.config.DRIVERS``, not imported (pydantic is slow to
+load, and ``viewatlas --help`` should not wait for it)."""
+
+
 def _add_driver_options(parser: argparse.ArgumentParser) -> None:
     """The options that choose the world and the drive (see :func:`_driver_values`)."""
     parser.add_argument("--world", metavar="FILE", help="a world file or an embedded world's name")
-    parser.add_argument(
-        "--driver", choices=("loop", "random", "script"), help="default: driver.use"
-    )
+    parser.add_argument("--driver", choices=DRIVER_CHOICES, help="default: driver.use")
     parser.add_argument("--script", metavar="FILE", help="the command file of the script driver")
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--laps", type=int, metavar="N", help="loop driver: laps (default 10)")
+    group.add_argument(
+        "--laps", type=int, metavar="N", help="loop and coverage drivers: laps (default 10)"
+    )
     group.add_argument("--steps", type=int, metavar="N", help="commands to drive")
 
 

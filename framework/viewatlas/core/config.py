@@ -25,6 +25,7 @@ from viewatlas.core.errors import ConfigError
 from viewatlas.core.files import read_text
 from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
 from viewatlas.core.validation import (
+    FINITE,
     NonNegative,
     PositiveOption,
     first_rule_broken,
@@ -288,7 +289,7 @@ def _type_word(value: Any) -> str:
     return "a table"
 
 
-DRIVERS = ("loop", "random", "script")
+DRIVERS = ("loop", "coverage", "random", "script")
 """The drivers ``driver.use`` may name."""
 
 DIRECTIONS = ("forward", "reverse", "both")
@@ -313,6 +314,7 @@ class _CompassRules(_Rules):
 class _DriverRules(_Rules):
     use: Annotated[str, one_of(DRIVERS)]
     direction: Annotated[str, one_of(DIRECTIONS)]
+    spacing: Annotated[float, rule("in (0, 0.5]", lambda v: 0 < v <= 0.5), FINITE]
     laps: Annotated[int, integer(0)]
     steps: Annotated[int, integer(0)]
 

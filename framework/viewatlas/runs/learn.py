@@ -44,7 +44,7 @@ from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_reco
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
 from viewatlas.truth.evaluation import GroundTruth, Thresholds
-from viewatlas.world.drivers import Driver, LoopDriver, RandomDriver, make_driver
+from viewatlas.world.drivers import Driver, LoopDriver, RandomDriver, driven_route, make_driver
 from viewatlas.world.world import load_world
 
 LOCALISATION_STEPS = 1000
@@ -293,9 +293,9 @@ class LearnRun(Job):
             return
         limits, simulator = self.session.limits, self.session.simulator
         driver: Driver
-        if self.config.data["driver"]["use"] == "loop":
+        if self.config.data["driver"]["use"] in ("loop", "coverage"):
             # The way the atlas was learnt: one lap, or one each way round when it holds both.
-            route = self.world.route(self.config.data["driver"]["route"])
+            route = driven_route(self.config, self.world, simulator)
             direction = str(self.config.data["driver"]["direction"])
             laps = 2 if direction == "both" else 1
             driver = LoopDriver(route, limits, laps=laps, simulator=simulator, direction=direction)

@@ -4,6 +4,8 @@ A driver turns the true pose into the next command, so it lives on the simulator
 coordinate firewall. Three drivers ship:
 
 - :class:`LoopDriver` (``loop``) follows a route's leading points in order, lap after lap;
+- ``coverage`` is the loop driver on a tour that :func:`coverage_route` plans over the whole
+  free space (boustrophedon lanes), for learning without a route;
 - :class:`RandomDriver` (``random``) drives a random continuous collision-free trajectory;
 - :class:`ScriptDriver` (``script``) reads the commands from a text file.
 
@@ -19,9 +21,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
+import networkx as nx
 import numpy as np
 
-from viewatlas.core.config import DEFAULT_SOURCE, DIRECTIONS, SET_SOURCE, Config
+from viewatlas.core.config import DEFAULT_SOURCE, DIRECTIONS, DRIVERS, SET_SOURCE, Config
 from viewatlas.core.contracts import Command, CommandLimits
 from viewatlas.core.errors import CommandError, ConfigError, WorldError
 from viewatlas.core.files import read_text
@@ -360,6 +363,117 @@ class LoopDriver:
 
 
 # --------------------------------------------------------------------------------------------
+# coverage
+
+COVERAGE_ROUTE = "coverage"
+"""The name of the route :func:`coverage_route` plans (in messages and ``run.json``)."""
+
+
+def coverage_route(simulator: Simulator, spacing: float) -> Route:
+    """A closed tour over the free space of the simulator's world, for the ``coverage`` driver.
+
+    The tour is a boustrophedon over a square grid of places ``spacing`` world units apart:
+    row by row from the bottom, left to right and back, it goes to the next place not yet
+    passed, on the shortest way (networkx A*) through the grid's free places. A place is free
+    when the robot's disc there keeps two robot radii from every wall and obstacle; two
+    neighbouring places (8-neighbours) are linked when the whole segment between them keeps that
+    margin too. The tour starts at the robot's start position, covers every place of the grid
+    reachable from there, and returns. Straight runs are joined into one leg, so the loop driver
+    drives each lane as one leg and each lane change as two corners.
+
+    Args:
+        simulator: the simulator of the world (the tour starts at its robot's start).
+        spacing: the distance between lanes (and between places along a lane), world units.
+
+    Raises:
+        WorldError: no free place of the grid can be reached from the robot's start in a
+            straight line (the grid is too coarse for this world's free space).
+    """
+    world = simulator.world
+    if not (math.isfinite(spacing) and 0.0 < spacing < world.size):
+        raise ValueError(f"spacing must be in (0, {world.size:g}), not {spacing}")
+    margin = 2.0 * simulator.radius
+    n = max(1, int(world.size // spacing))
+    offset = 0.5 * (world.size - (n - 1) * spacing)
+    axis = offset + spacing * np.arange(n)
+    gx, gy = np.meshgrid(axis, axis, indexing="xy")
+    places = np.column_stack([gx.ravel(), gy.ravel()])
+    clear = simulator.clearance(places) >= margin
+    free = [
+        (i, j)
+        for i in range(n)
+        for j in range(n)
+        if clear[j * n + i] and not simulator.collides(Pose(float(axis[i]), float(axis[j]), 0.0))
+    ]
+    start = world.robot.start
+    here = np.array([start.x, start.y])
+
+    def point(cell: tuple[int, int]) -> np.ndarray:
+        return np.array([axis[cell[0]], axis[cell[1]]])
+
+    def segment_clear(a: np.ndarray, b: np.ndarray) -> bool:
+        samples = max(2, math.ceil(float(np.hypot(*(b - a))) / (0.25 * margin)) + 1)
+        line = a + np.linspace(0.0, 1.0, samples)[:, None] * (b - a)
+        return bool((simulator.clearance(line) >= margin).all())
+
+    grid = nx.Graph()
+    grid.add_nodes_from(free)
+    free_set = set(free)
+    for i, j in free:
+        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
+            other = (i + di, j + dj)
+            if other in free_set and segment_clear(point((i, j)), point(other)):
+                grid.add_edge((i, j), other, weight=spacing * math.hypot(di, dj))
+    entries = sorted(free, key=lambda c: float(np.hypot(*(point(c) - here))))
+    entry = next((c for c in entries if segment_clear(here, point(c))), None)
+    if entry is None:
+        raise WorldError(
+            f"world {world.name!r}: no place of the coverage grid ({spacing:g} units apart) can "
+            f"be reached from the robot's start ({start.x:g}, {start.y:g}); try a smaller "
+            "driver.spacing."
+        )
+    reachable = nx.node_connected_component(grid, entry)
+    # Boustrophedon: rows from the bottom, alternately left to right and right to left.
+    order = sorted(reachable, key=lambda c: (c[1], c[0] if c[1] % 2 == 0 else -c[0]))
+
+    def distance(a: tuple[int, int], b: tuple[int, int]) -> float:
+        return spacing * math.hypot(a[0] - b[0], a[1] - b[1])
+
+    cells = [entry]
+    passed = {entry}
+    for cell in order:
+        if cell in passed:
+            continue
+        way = nx.astar_path(grid, cells[-1], cell, heuristic=distance, weight="weight")
+        cells.extend(way[1:])
+        passed.update(way)
+    if cells[-1] != entry:
+        way = nx.astar_path(grid, cells[-1], entry, heuristic=distance, weight="weight")
+        cells.extend(way[1:-1])
+    tour = [here, *(point(c) for c in cells)]
+    return Route(COVERAGE_ROUTE, _joined_legs(tour), closed=True)
+
+
+def _joined_legs(points: list[np.ndarray]) -> tuple[tuple[float, float], ...]:
+    """The points of a closed polyline without those inside a straight run (same direction
+    in and out), so that a straight run is one leg."""
+    kept: list[np.ndarray] = []
+    for p in points:
+        if kept and np.allclose(p, kept[-1]):
+            continue
+        if len(kept) >= 2:
+            a, b = kept[-2], kept[-1]
+            u, v = b - a, p - b
+            if abs(u[0] * v[1] - u[1] * v[0]) < 1e-9 * float(np.hypot(*u) * np.hypot(*v)) and (
+                float(u @ v) > 0.0
+            ):
+                kept[-1] = p
+                continue
+        kept.append(p)
+    return tuple((float(p[0]), float(p[1])) for p in kept)
+
+
+# --------------------------------------------------------------------------------------------
 # random
 
 
@@ -578,7 +692,9 @@ def make_driver(
 ) -> Driver:
     """The driver the configuration's ``[driver]`` table selects.
 
-    ``driver.use`` is ``loop`` (follow ``driver.route`` for ``driver.laps`` laps), ``random``
+    ``driver.use`` is ``loop`` (follow ``driver.route`` for ``driver.laps`` laps), ``coverage``
+    (the loop driver on :func:`coverage_route`'s tour, lanes ``driver.spacing`` times the
+    world's size apart, for ``driver.laps`` laps), ``random``
     (``driver.steps`` commands, :data:`DEFAULT_RANDOM_STEPS` when 0) or ``script`` (the file
     ``driver.script``; a relative path in a config file is relative to that file). When
     ``driver.steps > 0`` every driver stops after that many commands.
@@ -591,16 +707,15 @@ def make_driver(
     table = config.data["driver"]
     use = table["use"]
     steps = int(table["steps"])
-    if use == "loop":
+    if use in ("loop", "coverage"):
         laps = int(table["laps"])
         if laps == 0 and steps == 0:
             raise ConfigError(
                 f"driver.laps and driver.steps are both 0 {_where(config, 'driver.laps')}: "
-                "the loop driver has nothing to drive."
+                f"the {use} driver has nothing to drive."
             )
-        route = world.route(table["route"])
         return LoopDriver(
-            route,
+            driven_route(config, world, simulator),
             limits,
             laps=laps,
             steps=steps,
@@ -619,9 +734,22 @@ def make_driver(
             )
         return ScriptDriver(script_path(config), limits, steps=steps)
     raise ConfigError(
-        f"config key 'driver.use' {_where(config, 'driver.use')} must be loop, random or "
-        f"script, not {use!r}."
+        f"config key 'driver.use' {_where(config, 'driver.use')} must be one of "
+        f"{', '.join(DRIVERS)}, not {use!r}."
     )
+
+
+def driven_route(config: Config, world: World, simulator: Simulator) -> Route:
+    """The route the ``loop`` or ``coverage`` driver follows: the world's route
+    ``driver.route``, or the coverage tour with lanes ``driver.spacing`` of its size apart.
+
+    Raises:
+        WorldError: the world has no route of that name, or no coverage tour.
+    """
+    table = config.data["driver"]
+    if table["use"] == "coverage":
+        return coverage_route(simulator, float(table["spacing"]) * world.size)
+    return world.route(table["route"])
 
 
 def script_path(config: Config) -> Path:

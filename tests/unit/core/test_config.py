@@ -118,7 +118,7 @@ def test_the_learners_defaults_are_the_embedded_configs() -> None:
     [
         (
             "driver.use=x",
-            "'driver.use' given with --set must be one of loop, random, script, not 'x'",
+            "'driver.use' given with --set must be one of loop, coverage, random, script, not 'x'",
         ),
         ("robot.max_turn_deg=0", "'robot.max_turn_deg' given with --set must be > 0, not 0.0"),
         ("compass.noise_deg=-1", "'compass.noise_deg' given with --set must be >= 0, not -1.0"),
@@ -143,3 +143,10 @@ def test_a_broken_framework_value_in_a_file_names_the_file(tmp_path: Path) -> No
     path.write_text("[robot]\nmax_move_fraction = -0.5\n")
     with pytest.raises(ConfigError, match=r"'robot.max_move_fraction' in .*bad.toml must be > 0"):
         load_config(path)
+
+
+def test_the_drivers_the_cli_offers_are_those_the_config_accepts() -> None:
+    from viewatlas.cli import DRIVER_CHOICES
+    from viewatlas.core.config import DRIVERS
+
+    assert DRIVER_CHOICES == DRIVERS

@@ -4,6 +4,7 @@ collision-free determinism, the script format and its errors, and make_driver's 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import re
 from pathlib import Path
@@ -22,12 +23,13 @@ from viewatlas.world.drivers import (
     RandomDriver,
     ScriptDriver,
     check_drivable,
+    coverage_route,
     make_driver,
 )
 from viewatlas.world.events import StepDone
 from viewatlas.world.pose import Pose
 from viewatlas.world.simulator import Simulator
-from viewatlas.world.world import Robot, Route, World
+from viewatlas.world.world import Robot, Route, World, load_world
 
 LIMITS = CommandLimits.for_world(100.0, 4.0, 0.03)
 LOOP_POINTS = ((50.0, 12.0), (85.0, 15.0), (88.0, 80.0), (15.0, 85.0), (12.0, 15.0))
@@ -76,6 +78,67 @@ def drive(sim: Simulator, driver: Driver, limit: int = 20000) -> list[tuple[Step
         laps = driver.laps_done
         steps.append((sim.apply(command), laps))
     raise AssertionError("the driver did not stop")
+
+
+# ------------------------------------------------------------------------------ coverage
+
+
+def test_the_coverage_tour_starts_at_the_robot_and_keeps_clear_of_everything(
+    world: World,
+) -> None:
+    sim = Simulator(world, LIMITS)
+    route = coverage_route(sim, 12.0)
+    assert route.name == "coverage" and route.closed
+    assert route.points[0] == (world.robot.start.x, world.robot.start.y)
+    points = np.array(route.points)
+    legs = np.vstack([points, points[:1]])
+    samples = np.vstack([np.linspace(a, b, 40) for a, b in itertools.pairwise(legs)])
+    assert sim.clearance(samples).min() >= 2.0 * world.robot.radius - 1e-6
+    assert not any(sim.collides(Pose(float(x), float(y), 0.0)) for x, y in samples)
+
+
+def test_the_coverage_tour_passes_every_free_place_of_its_grid(world: World) -> None:
+    sim = Simulator(world, LIMITS)
+    spacing = 12.0
+    points = np.array(coverage_route(sim, spacing).points)
+    legs = np.vstack([points, points[:1]])
+    samples = np.vstack([np.linspace(a, b, 200) for a, b in itertools.pairwise(legs)])
+    # The grid's places: 8 x 8, 6 units from the walls; the free ones keep two robot radii.
+    axis = 8.0 + spacing * np.arange(8)
+    places = np.array([(x, y) for y in axis for x in axis])
+    free = places[sim.clearance(places) >= 3.0]
+    free = free[[not sim.collides(Pose(float(x), float(y), 0.0)) for x, y in free]]
+    assert len(free) > 40
+    nearest = np.hypot(*(free[:, None, :] - samples[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+    assert nearest.max() < 0.5  # the tour goes through every one (legs sampled 0.42 apart)
+
+
+def test_the_coverage_driver_drives_its_tour_lap_after_lap(world: World) -> None:
+    sim = Simulator(world, LIMITS)
+    sim.reset(world.robot.start)
+    config = load_config(None, ["driver.use=coverage", "driver.laps=3"])
+    driver = make_driver(config, world, sim, LIMITS)
+    assert isinstance(driver, LoopDriver) and driver.route.name == "coverage"
+    steps = drive(sim, driver)
+    assert driver.laps_done == 3
+    assert not any(done.shortened for done, _ in steps)  # it never touched anything
+    second, third = lap_slices(steps)[1:3]
+    assert abs(len(second) - len(third)) <= 1  # the same tour each lap
+
+
+@pytest.mark.parametrize("name", ["paper", "office", "maze", "blobs"])
+def test_every_shipped_world_has_a_drivable_coverage_tour(name: str) -> None:
+    world = load_world(name)
+    sim = Simulator(world, LIMITS)
+    sim.reset(world.robot.start)
+    driver = LoopDriver(coverage_route(sim, 12.0), LIMITS, laps=1, simulator=sim)
+    drive(sim, driver)
+    assert driver.laps_done == 1
+
+
+def test_the_coverage_spacing_is_checked() -> None:
+    with pytest.raises(ConfigError, match=r"'driver\.spacing' given with --set must be in"):
+        load_config(None, ["driver.spacing=0.9"])
 
 
 # ------------------------------------------------------------------------------ loop
