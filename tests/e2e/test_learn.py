@@ -146,8 +146,28 @@ def test_tr_wide_finds_again_the_rvs_of_an_earlier_turn_in_place(tmp_path: Path)
         argv = ["learn", "--out", str(out), "--quiet", "--laps", "4", "--set", "observers.use=[]"]
         argv += ["--set", "training.pairs=1500", "--set", "training.held_out=100"]
         argv += ["--set", "driver.direction=both", "--set", f"learner.tr_wide={str(wide).lower()}"]
-        argv += ["--set", "evaluation.localisation_lap=false"]
+        argv += ["--set", "evaluation.localisation_lap=false", "--set", "learner.unjudged=join"]
         assert main(argv) == 0
         views = [int(r["views"]) for r in csv.DictReader((out / "stats.csv").open())]
         added[wide] = views[3] - views[2]  # the RVs the fourth lap added
     assert added[True] < 0.5 * added[False], added
+
+
+def test_predict_follows_the_rvs_of_an_earlier_turn_in_place_and_stays_localised(
+    tmp_path: Path,
+) -> None:
+    # During the turn round of a both-ways drive the robot faces views with one singular point
+    # or none, which TR cannot judge: "join" adds each of them again lap after lap, "predict"
+    # follows the RVs of the earlier turn by the commands the view graph recorded.
+    added, located = {}, {}
+    for unjudged in ("join", "predict"):
+        out = tmp_path / unjudged
+        argv = ["learn", "--out", str(out), "--quiet", "--laps", "4", "--set", "observers.use=[]"]
+        argv += ["--set", "training.pairs=1500", "--set", "training.held_out=100"]
+        argv += ["--set", "driver.direction=both", "--set", f"learner.unjudged={unjudged}"]
+        assert main(argv) == 0
+        views = [int(r["views"]) for r in csv.DictReader((out / "stats.csv").open())]
+        added[unjudged] = views[3] - views[2]  # the RVs the fourth lap added
+        located[unjudged] = json.loads((out / "report.json").read_text())["localization_accuracy"]
+    assert added["predict"] <= 2 < 10 <= added["join"], added
+    assert located["predict"] > located["join"] + 0.1, located

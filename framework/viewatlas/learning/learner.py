@@ -57,6 +57,7 @@ from viewatlas.learning.events import (
 )
 
 HC_REFERENCES = ("previous", "previous+crv", "previous+entry", "previous+anchor")
+UNJUDGED = ("join", "predict")
 MERGE_TESTS = ("thc", "closure")
 EXIT_SEARCHES = ("views", "neighbourhoods")
 CLOSURE_SEARCHES = ("heavy-change", "new-view")
@@ -75,6 +76,15 @@ class LearnerOptions:
         tr_wide: when none of those reaches CV, TR also tries CN's other RVs before CV's
             predecessor joins CN as a new RV: a flow that comes back into CN by another way
             (the same turn in place, lap after lap) finds the RVs of its earlier visits.
+        unjudged: what happens when TR cannot judge CV at all (no RV tried gives an
+            estimate, as for a view with fewer singular points than the memory matches):
+            ``"join"`` (the paper: CV's predecessor joins CN as for any view no RV reaches)
+            or ``"predict"``: CRV moves on to the RV of CN that an earlier flow reached from
+            CRV by the commands executed since CRV (the view graph's recorded commands
+            agreeing within ``confirm_tolerance`` of the command limits), and only when there
+            is none does the predecessor join. The same holds on a frozen atlas, where a
+            prediction keeps the location instead of losing it. A learner built without the
+            command limits (every run has them) cannot predict, and joins.
         loop_candidates: how many of the best non-heavy loop-closure candidates are tried
             with TR, best score first.
         closure_max_score: a loop-closure candidate's THC score must also be at most this
@@ -106,7 +116,8 @@ class LearnerOptions:
             without an agreeing view. Needs the command limits (``Learner(limits=...)``). A
             candidate still waiting is not part of :meth:`state`.
         confirm_tolerance: the agreement a confirming view needs, as a fraction of the command
-            limits (position against the move limit, heading against the turn limit).
+            limits (position against the move limit, heading against the turn limit); also
+            that of a prediction (``unjudged = "predict"``).
         confirm_spacing: a confirmation counts once the robot has moved this many move limits
             since the previous one.
         check_invariants: check every invariant of the atlas after every step (slow; tests).
@@ -115,6 +126,7 @@ class LearnerOptions:
     hc_reference: Annotated[str, one_of(HC_REFERENCES)] = "previous+anchor"
     tr_hops: Annotated[int, integer(0)] = 2
     tr_wide: bool = False
+    unjudged: Annotated[str, one_of(UNJUDGED)] = "predict"
     loop_candidates: Annotated[int, integer(1)] = 5
     closure_max_score: float = 1.0
     closure_min_matches: int = 3
@@ -262,6 +274,7 @@ class Learner:
         self._previous_view: int | None = None  # the RV id of the previous view, if stored
         self._cv_view: int | None = None  # the RV id of CV, if this step stored it
         self._trail: list[Command] = []  # the commands executed since CRV was last reached
+        self._estimates = 0  # TR answers of this step that gave an estimate
 
     # -- the flow ---------------------------------------------------------------------
 
@@ -301,6 +314,7 @@ class Learner:
             raise RuntimeError("call start() with the first view before process()")
         self.step += 1
         self._cv_view = None
+        self._estimates = 0
         self._trail.append(command)
         heavy = self._heavy_change(code)
         pending, self._pending = self._pending, None
@@ -395,9 +409,39 @@ class Learner:
     def _reaching(self, views: Sequence[int], code: Code) -> int | None:
         """The first RV of ``views`` from which TR reaches ``code``, or ``None``."""
         for vid in views:
-            if self.memory.reachable(self.atlas.code(vid), code).reachable:
+            answer = self.memory.reachable(self.atlas.code(vid), code)
+            self._estimates += answer.command is not None
+            if answer.reachable:
                 return vid
         return None
+
+    def _predicted(self) -> int | None:
+        """For a CV that no RV tried this step gave TR an estimate for (with ``unjudged =
+        "predict"``): the view-graph successor of CRV in CN whose recorded commands agree best
+        with the commands executed since CRV, within ``confirm_tolerance`` of the limits."""
+        if self.options.unjudged != "predict" or self._estimates or self.limits is None:
+            return None
+        assert self.cn is not None and self.crv is not None
+        done: Motion = (0.0, 0.0, 0.0)
+        for command in self._trail:
+            done = _after(done, command)
+        members = self.atlas.neighbourhood(self.cn).views
+        graph = self.atlas.view_graph
+        tolerance = self.options.confirm_tolerance
+        best, best_error = None, math.inf
+        for u in graph.successors(self.crv):
+            if u not in members:
+                continue
+            recorded: Motion = (0.0, 0.0, 0.0)
+            for turn, move in graph.edges[self.crv, u]["commands"]:
+                recorded = _after(recorded, Command(turn, move))
+            error = max(
+                math.hypot(recorded[0] - done[0], recorded[1] - done[1]) / self.limits.max_move,
+                abs(wrap_angle(recorded[2] - done[2])) / self.limits.max_turn,
+            )
+            if error <= tolerance and error < best_error:
+                best, best_error = u, error
+        return best
 
     def _local_views(self) -> list[int]:
         """The RVs of CN within ``tr_hops`` view-graph hops of CRV, CRV first."""
@@ -428,6 +472,8 @@ class Learner:
             near = set(local)
             rest = [v for v in self.atlas.neighbourhood(self.cn).views if v not in near]
             found = self._reaching(rest, code)
+        if found is None:
+            found = self._predicted()
         if found is not None:
             self._move_crv(found)
             return "stay"
@@ -753,9 +799,13 @@ class Learner:
                 self._move_crv(found)
                 return "stay"
             for link in sorted(n.exits):
-                if self.memory.reachable(self.atlas.code(link.view), code).reachable:
+                if self._reaching([link.view], code) is not None:
                     self._set_location(link.neighbourhood, link.view)
                     return "exit"
+            found = self._predicted()
+            if found is not None:
+                self._move_crv(found)
+                return "stay"
         found_view = self.search_loop_closure(code, exclude=None)
         if found_view is not None:
             self._set_location(self.atlas.views.owner_of(found_view), found_view)
