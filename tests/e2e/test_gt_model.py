@@ -254,6 +254,24 @@ def test_navigate_reaches_goals_and_reports(
     assert json.loads((out / "run.json").read_text())["seed"] == 3
 
 
+def test_a_route_through_a_turn_on_the_spot_is_followed_not_taken_for_a_stall(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # An atlas learnt both ways round holds the turn round at the route's first point: routes
+    # to an RV behind go through it, replaying its recorded turns on the spot. Counted as a
+    # stall, they made the navigator search the whole atlas and lose track (0.35 here).
+    model = tmp_path / "both"
+    argv = ["learn", "--out", str(model), "--quiet", "--laps", "4", "--set", "observers.use=[]"]
+    argv += ["--set", "training.pairs=1500", "--set", "training.held_out=100"]
+    argv += ["--set", "driver.direction=both", "--set", "evaluation.localisation_lap=false"]
+    assert run(argv, capsys)[0] == 0
+    out = tmp_path / "nav"
+    argv = ["navigate", str(model), "--trials", "20", "--seed", "3", "--out", str(out), "--quiet"]
+    assert run(argv, capsys)[0] == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["success_rate"] >= 0.75, report["causes"]  # 0.9 measured
+
+
 def test_navigate_rejects_bad_trials(learnt: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status, _, err = run(["navigate", str(learnt), "--trials", "0", "--quiet"], capsys)
     assert status == 2 and "--trials must be a positive number" in err

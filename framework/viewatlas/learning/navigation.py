@@ -40,7 +40,9 @@ class NavigatorOptions:
         arrive_fraction: a command whose turn and move are both below this fraction of
             their limits means the robot is already at the RV it aims at.
         stall_steps: after this many steps in a row without moving ahead, the view is
-            localised again in the whole atlas and the route planned anew.
+            localised again in the whole atlas and the route planned anew. Replaying the
+            commands a route recorded for a turn on the spot (a drive that turned round there)
+            is no stall, up to a whole turn.
         localisation_min_matches: the singular points TR must match when localising in the
             whole atlas (a loop closure asks for more; a wrong guess here costs a re-plan).
         slow_turns: a turn cut to the limit shortens the move in proportion, so that the
@@ -99,6 +101,8 @@ class Navigator:
         self.lost_steps = 0
         self._replay: list[Command] = []  # the rest of the edge commands being replayed
         self._stalled = 0  # steps in a row without moving ahead
+        self._spun = 0.0  # the turn on the spot replayed since the robot last moved
+        self._replayed = False  # the last command came from a route's recorded commands
         self._replay_edge: tuple[int, ...] = ()
 
     @property
@@ -128,6 +132,7 @@ class Navigator:
         self.plan, self.head = (), 0
         self.arrived = False
         self.replans = self.lost_steps = self._stalled = 0
+        self._spun, self._replayed = 0.0, False
         self._replay, self._replay_edge = [], ()
         self.learner.relocalise(view, self.filters, self.options.localisation_min_matches)
         self._localised()
@@ -135,21 +140,28 @@ class Navigator:
     def observe(self, command: Command, view: View) -> None:
         """Take the view read after executing ``command``: localise, and re-plan if needed.
 
-        When the robot has not moved for ``stall_steps`` steps, the localisation is not
-        trusted any more: the view is localised again in the whole atlas.
+        When the robot has not moved for ``stall_steps`` steps (not counting a turn on the
+        spot that a route recorded, up to a whole turn), the localisation is not trusted any
+        more: the view is localised again in the whole atlas.
         """
         self.learner.process(command, view)
-        stalled = self._stalled >= self.options.stall_steps
+        stalled = self._stalled >= self.options.stall_steps or self._spun >= 2.0 * math.pi
         if self.learner.crv is None or stalled:
             self.learner.relocalise(view, self.filters, self.options.localisation_min_matches)
             if stalled:
-                self.plan, self.head, self._stalled = (), 0, 0
+                self.plan, self.head, self._stalled, self._spun = (), 0, 0, 0.0
         self._localised()
-        still = abs(command.move) < 0.05 * self.limits.max_move
-        self._stalled = self._stalled + 1 if still else 0
+        replayed, self._replayed = self._replayed, False
+        if abs(command.move) >= 0.05 * self.limits.max_move:
+            self._stalled, self._spun = 0, 0.0
+        elif replayed:
+            self._spun += abs(command.turn)  # the route's own turn on the spot
+        else:
+            self._stalled += 1
 
     def next_command(self) -> Command | None:
         """The command to execute now, or ``None`` (arrived, lost, or no route)."""
+        self._replayed = False
         code = self.learner.code
         if self.arrived or code is None:
             return None
@@ -239,6 +251,7 @@ class Navigator:
             estimate = self.learner.memory.estimate(code, self.learner.atlas.code(edge[1]))
             return None if estimate is None else self._within_limits(estimate)
         command = self._replay.pop(0)
+        self._replayed = True
         if not self._replay:
             self._advance(edge[1])  # the edge's control rule leads there
         return self._within_limits(command)
