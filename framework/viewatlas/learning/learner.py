@@ -7,7 +7,9 @@ test on a heavy change (THC) between the previous view and CV, and the test on r
 
 - No heavy change: CN stays. If an RV of CN near CRV reaches CV by one command, it becomes
   CRV; otherwise the previous view joins VIEWS and CN and becomes CRV (the command just
-  executed reaches CV from it).
+  executed reaches CV from it). A view TR cannot judge at all (too few singular points for
+  any estimate) first follows the view graph from CRV by the commands executed since
+  (``unjudged = "predict"``).
 - Heavy change: search CN's exits for an RV with no heavy change to CV that reaches CV; else
   search for a loop closure among the RVs of the other neighbourhoods, passed through the
   loop-closure filters in order; else introduce a new neighbourhood with CV as its only RV and
@@ -425,12 +427,11 @@ class Learner:
         done: Motion = (0.0, 0.0, 0.0)
         for command in self._trail:
             done = _after(done, command)
-        members = self.atlas.neighbourhood(self.cn).views
-        graph = self.atlas.view_graph
+        graph, owner_of = self.atlas.view_graph, self.atlas.views.owner_of
         tolerance = self.options.confirm_tolerance
         best, best_error = None, math.inf
         for u in graph.successors(self.crv):
-            if u not in members:
+            if owner_of(u) != self.cn:
                 continue
             recorded: Motion = (0.0, 0.0, 0.0)
             for turn, move in graph.edges[self.crv, u]["commands"]:
@@ -802,14 +803,15 @@ class Learner:
                 if self._reaching([link.view], code) is not None:
                     self._set_location(link.neighbourhood, link.view)
                     return "exit"
-            found = self._predicted()
-            if found is not None:
-                self._move_crv(found)
-                return "stay"
         found_view = self.search_loop_closure(code, exclude=None)
         if found_view is not None:
             self._set_location(self.atlas.views.owner_of(found_view), found_view)
             return "loop-closed"
+        # Nothing shows where CV is: follow the view graph when TR could not judge CV at all.
+        found = None if self.crv is None else self._predicted()
+        if found is not None:
+            self._move_crv(found)
+            return "stay"
         self.crv = None
         return "lost"
 
