@@ -1,7 +1,7 @@
 """Drivers: where the robot's commands come from.
 
 A driver turns the true pose into the next command, so it lives on the simulator side of the
-coordinate firewall. Three drivers ship:
+coordinate firewall. Four drivers ship:
 
 - :class:`LoopDriver` (``loop``) follows a route's leading points in order, lap after lap;
 - ``coverage`` is the loop driver on a tour that :func:`coverage_route` plans over the whole
