@@ -36,7 +36,7 @@ from viewatlas.core.atomic import atomic_path
 from viewatlas.core.contracts import View
 from viewatlas.world.colours import obstacle_colours
 from viewatlas.world.pose import Pose
-from viewatlas.world.world import World
+from viewatlas.world.world import Route, World
 
 if TYPE_CHECKING:
     from viewatlas.learning.statistics import LapStatistics
@@ -86,8 +86,8 @@ def beam_ends(pose: Pose, view: View) -> tuple[NDArray[np.float64], NDArray[np.f
     return ends[returned], ends[~returned]
 
 
-def _draw_world(ax: Axes, world: World, *, routes: bool) -> None:
-    """The walls, the obstacles (filled in distinct colours) and, if ``routes``, the routes."""
+def _draw_world(ax: Axes, world: World, *, routes: Sequence[Route]) -> None:
+    """The walls, the obstacles (filled in distinct colours) and ``routes``."""
     size = float(world.size)
     ax.add_patch(
         Rectangle((0.0, 0.0), size, size, fill=False, edgecolor=WALL_COLOUR, linewidth=2.0)
@@ -104,19 +104,18 @@ def _draw_world(ax: Axes, world: World, *, routes: bool) -> None:
                 alpha=0.85,
             )
         )
-    if routes:
-        for route in world.routes:
-            points = np.asarray(route.points, dtype=np.float64).reshape(-1, 2)
-            path = np.vstack([points, points[:1]]) if route.closed else points
-            ax.plot(
-                path[:, 0],
-                path[:, 1],
-                "--",
-                color=ROUTE_COLOUR,
-                linewidth=1.0,
-                label=f"route {route.name}",
-            )
-            ax.plot(points[:, 0], points[:, 1], "o", color=ROUTE_COLOUR, markersize=4.0)
+    for route in routes:
+        points = np.asarray(route.points, dtype=np.float64).reshape(-1, 2)
+        path = np.vstack([points, points[:1]]) if route.closed else points
+        ax.plot(
+            path[:, 0],
+            path[:, 1],
+            "--",
+            color=ROUTE_COLOUR,
+            linewidth=1.0,
+            label=f"route {route.name}",
+        )
+        ax.plot(points[:, 0], points[:, 1], "o", color=ROUTE_COLOUR, markersize=4.0)
     margin = 0.02 * size
     ax.set_xlim(-margin, size + margin)
     ax.set_ylim(-margin, size + margin)
@@ -177,7 +176,7 @@ def supervisor_figure(
     view: View | None = None,
     *,
     trajectory: ArrayLike | None = None,
-    routes: bool = True,
+    routes: bool | Sequence[Route] = True,
     reference_views: ArrayLike | None = None,
     neighbourhoods: ArrayLike | None = None,
     links: ArrayLike | None = None,
@@ -196,7 +195,8 @@ def supervisor_figure(
         view: a view sensed at ``pose``, whose beams are drawn; ``None`` draws no beams.
         trajectory: the robot's path as an ``(n, 2)`` or ``(n, 3)`` array of positions (a
             third column, the heading, is ignored).
-        routes: whether to draw the world's routes.
+        routes: the routes to draw: ``True`` the world's, ``False`` none, or these (the
+            coverage driver's tour, say).
         reference_views: the true poses of the RVs, ``(n, 3)``, drawn as small arrows.
         neighbourhoods: the neighbourhood of each RV, coloured alike (:func:`group_colours`).
         links: the links between neighbourhoods, as ``(m, 4)`` rows ``x0, y0, x1, y1`` from the
@@ -212,7 +212,8 @@ def supervisor_figure(
     size = float(world.size)
     fig, _ = _new_figure((6.0, 6.0), dpi)
     ax = fig.add_subplot()
-    _draw_world(ax, world, routes=routes)
+    drawn = tuple(world.routes if routes is True else routes or ())
+    _draw_world(ax, world, routes=drawn)
     if trajectory is not None:
         track = np.asarray(trajectory, dtype=np.float64)
         if track.ndim != 2 or track.shape[1] not in (2, 3):
@@ -267,7 +268,7 @@ def supervisor_figure(
     ax.set_title(
         f"{world.name}: robot at ({pose.x:.1f}, {pose.y:.1f}), heading {pose.heading_deg:.1f}°"
     )
-    if (routes and world.routes) or trajectory is not None:
+    if drawn or trajectory is not None:
         ax.legend(loc="upper right", fontsize="small", framealpha=0.8)
     return fig
 
@@ -285,7 +286,7 @@ def routes_figure(
     red when not) from its start (a circle) to its goal RVs' true poses (crosses)."""
     fig, _ = _new_figure((6.0, 6.0), dpi)
     ax = fig.add_subplot()
-    _draw_world(ax, world, routes=False)
+    _draw_world(ax, world, routes=())
     for path, goal, ok in zip(paths, goals, successes, strict=True):
         colour = "#2ca02c" if ok else "#d62728"
         track = np.asarray(path, dtype=np.float64).reshape(-1, 3)

@@ -111,6 +111,7 @@ class Images:
         The beams are those of the latest view when it was sensed at the current pose.
         """
         from viewatlas.drawing import supervisor_figure
+        from viewatlas.world.drivers import driven_route
 
         session = self._connected()
         pose: Pose = session.simulator.pose
@@ -128,11 +129,17 @@ class Images:
                     for _, sv, _, tv in sorted(session.learner.atlas.links())
                 ]
             ).reshape(-1, 4)
+        # The coverage driver's tour is the route driven; otherwise the world's routes.
+        coverage = session.config.data["driver"]["use"] == "coverage"
+        routes = (
+            (driven_route(session.config, session.world, session.simulator),) if coverage else True
+        )
         return supervisor_figure(
             session.world,
             pose,
             view,
             trajectory=trajectory,
+            routes=routes,
             reference_views=rvs,
             neighbourhoods=groups,
             links=links,

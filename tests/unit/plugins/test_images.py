@@ -191,6 +191,17 @@ def test_observer_without_a_view_writes_only_the_supervisor(
     assert not (tmp_path / "range.png").exists()
 
 
+def test_the_supervisor_view_draws_the_route_driven(paper_world: World, host: PluginHost) -> None:
+    def legend(*overrides: str) -> list[str]:
+        (observer,) = make_session(paper_world, host, *overrides).observers
+        assert isinstance(observer, Images)
+        labels = observer.supervisor().axes[0].get_legend_handles_labels()[1]
+        return [label for label in labels if label.startswith("route")]
+
+    assert legend() == ["route loop"]  # the world's routes
+    assert legend("driver.use=coverage") == ["route coverage"]  # the tour, not the loop
+
+
 def test_observer_options_switch_beams_and_trajectory_off(
     box_world: World, host: PluginHost, tmp_path: Path
 ) -> None:
