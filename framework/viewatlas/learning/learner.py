@@ -84,9 +84,10 @@ class LearnerOptions:
             or ``"predict"``: CRV moves on to the RV of CN that an earlier flow reached from
             CRV by the commands executed since CRV (the view graph's recorded commands
             agreeing within ``confirm_tolerance`` of the command limits), and only when there
-            is none does the predecessor join. The same holds on a frozen atlas, where a
-            prediction keeps the location instead of losing it. A learner built without the
-            command limits (every run has them) cannot predict, and joins.
+            is none does the predecessor join. On a frozen atlas, when not even a search of
+            the whole atlas places CV, a prediction keeps the location instead of losing it.
+            A learner built without the command limits (every run has them) cannot predict,
+            and joins.
         loop_candidates: how many of the best non-heavy loop-closure candidates are tried
             with TR, best score first.
         closure_max_score: a loop-closure candidate's THC score must also be at most this
