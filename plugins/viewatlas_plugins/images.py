@@ -4,7 +4,8 @@ It follows the simulator's ``step_done`` signal (the trajectory of true poses) a
 session's ``view_sensed`` signal (the latest view), and when the run closes writes:
 
 * ``supervisor.png``: the supervisor's top view, like the paper's Fig. 1a: the world, the
-  routes, the trajectory, the robot as a dark triangle and the beams of the latest view;
+  routes (the tour, for the coverage driver), the trajectory, the robot as a dark triangle
+  and the beams of the latest view;
 * ``range.png``: the latest range image, like Fig. 1c (only when a view was sensed); when the
   sensor is a camera (it keeps its latest image as ``last_image``, as ``camera-cv`` does), the
   recovered ranges are drawn over the true ones, cast at the view's bearings from its pose;
@@ -129,11 +130,10 @@ class Images:
                     for _, sv, _, tv in sorted(session.learner.atlas.links())
                 ]
             ).reshape(-1, 4)
-        # The coverage driver's tour is the route driven; otherwise the world's routes.
+        # The coverage tour is the route driven, and no route of the world: draw it instead.
         coverage = session.config.data["driver"]["use"] == "coverage"
-        routes = (
-            (driven_route(session.config, session.world, session.simulator),) if coverage else True
-        )
+        route = driven_route(session.config, session.world, session.simulator) if coverage else None
+        routes = True if route is None else (route,)
         return supervisor_figure(
             session.world,
             pose,

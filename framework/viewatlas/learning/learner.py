@@ -24,7 +24,7 @@ The learner sees codes, commands and compass readings only: never a pose.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Annotated, Any
@@ -152,6 +152,15 @@ def _after(motion: Motion, command: Command) -> Motion:
     """A motion ``(x, y, heading)`` followed by a command (turn, then move ahead)."""
     turn, move = command.turn, command.move
     return compose(motion, (move * math.cos(turn), move * math.sin(turn), turn))
+
+
+def _motion_of(commands: Iterable[Command | tuple[float, float]]) -> Motion:
+    """The motion ``(x, y, heading)`` of a sequence of commands (or ``(turn, move)`` pairs, as
+    the view graph records them), from the origin."""
+    motion: Motion = (0.0, 0.0, 0.0)
+    for command in commands:
+        motion = _after(motion, command if isinstance(command, Command) else Command(*command))
+    return motion
 
 
 def _seen(answer: Reachability) -> tuple[float, float, float]:
@@ -425,25 +434,25 @@ class Learner:
         if self.options.unjudged != "predict" or self._estimates or self.limits is None:
             return None
         assert self.cn is not None and self.crv is not None
-        done: Motion = (0.0, 0.0, 0.0)
-        for command in self._trail:
-            done = _after(done, command)
+        done = _motion_of(self._trail)
         graph, owner_of = self.atlas.view_graph, self.atlas.views.owner_of
-        tolerance = self.options.confirm_tolerance
         best, best_error = None, math.inf
         for u in graph.successors(self.crv):
             if owner_of(u) != self.cn:
                 continue
-            recorded: Motion = (0.0, 0.0, 0.0)
-            for turn, move in graph.edges[self.crv, u]["commands"]:
-                recorded = _after(recorded, Command(turn, move))
-            error = max(
-                math.hypot(recorded[0] - done[0], recorded[1] - done[1]) / self.limits.max_move,
-                abs(wrap_angle(recorded[2] - done[2])) / self.limits.max_turn,
-            )
-            if error <= tolerance and error < best_error:
+            error = self._disagreement(_motion_of(graph.edges[self.crv, u]["commands"]), done)
+            if error <= self.options.confirm_tolerance and error < best_error:
                 best, best_error = u, error
         return best
+
+    def _disagreement(self, a: Motion, b: Motion) -> float:
+        """How far two motions differ, as a fraction of the command limits: the larger of the
+        position gap over the move limit and the heading gap over the turn limit."""
+        assert self.limits is not None
+        return max(
+            math.hypot(a[0] - b[0], a[1] - b[1]) / self.limits.max_move,
+            abs(wrap_angle(a[2] - b[2])) / self.limits.max_turn,
+        )
 
     def _local_views(self) -> list[int]:
         """The RVs of CN within ``tr_hops`` view-graph hops of CRV, CRV first."""
@@ -565,9 +574,7 @@ class Learner:
         tries = [(pending.view, (pending.x, pending.y, pending.heading))]
         for u in sorted(graph.successors(pending.view)) if pending.view in graph else ():
             # where the old visit went from the anchor, by the edge's recorded commands
-            ux = uy = uh = 0.0
-            for turn, move in graph.edges[pending.view, u]["commands"]:
-                ux, uy, uh = _after((ux, uy, uh), Command(turn, move))
+            ux, uy, uh = _motion_of(graph.edges[pending.view, u]["commands"])
             c, s = math.cos(uh), math.sin(uh)
             dx, dy = pending.x - ux, pending.y - uy
             tries.append((u, (c * dx + s * dy, -s * dx + c * dy, pending.heading - uh)))
@@ -577,11 +584,7 @@ class Learner:
             if not answer.reachable or answer.command is None:
                 continue
             sx, sy, sh = _seen(answer)
-            turn = abs(wrap_angle(sh - ph))
-            if (
-                math.hypot(sx - px, sy - py) <= o.confirm_tolerance * limits.max_move
-                and turn <= o.confirm_tolerance * limits.max_turn
-            ):
+            if self._disagreement((sx, sy, sh), (px, py, ph)) <= o.confirm_tolerance:
                 pending.view, pending.x, pending.y, pending.heading = view, sx, sy, sh
                 pending.silent = 0.0
                 break

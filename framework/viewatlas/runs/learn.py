@@ -293,9 +293,9 @@ class LearnRun(Job):
             return
         limits, simulator = self.session.limits, self.session.simulator
         driver: Driver
-        if self.config.data["driver"]["use"] in ("loop", "coverage"):
+        route = driven_route(self.config, self.world, simulator)
+        if route is not None:
             # The way the atlas was learnt: one lap, or one each way round when it holds both.
-            route = driven_route(self.config, self.world, simulator)
             direction = str(self.config.data["driver"]["direction"])
             laps = 2 if direction == "both" else 1
             driver = LoopDriver(route, limits, laps=laps, simulator=simulator, direction=direction)

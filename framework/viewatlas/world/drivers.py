@@ -34,6 +34,9 @@ from viewatlas.world.pose import Pose
 from viewatlas.world.simulator import Simulator
 from viewatlas.world.world import Route, World
 
+ROUTE_DRIVERS = ("loop", "coverage")
+"""The drivers that follow a route (:func:`driven_route`), with the loop driver."""
+
 DEFAULT_RANDOM_STEPS = 5000
 """Commands the random driver runs when the configuration's ``driver.steps`` is 0."""
 
@@ -707,15 +710,17 @@ def make_driver(
     table = config.data["driver"]
     use = table["use"]
     steps = int(table["steps"])
-    if use in ("loop", "coverage"):
+    if use in ROUTE_DRIVERS:
         laps = int(table["laps"])
         if laps == 0 and steps == 0:
             raise ConfigError(
                 f"driver.laps and driver.steps are both 0 {_where(config, 'driver.laps')}: "
                 f"the {use} driver has nothing to drive."
             )
+        route = driven_route(config, world, simulator)
+        assert route is not None, "a route driver has a route"
         return LoopDriver(
-            driven_route(config, world, simulator),
+            route,
             limits,
             laps=laps,
             steps=steps,
@@ -739,9 +744,10 @@ def make_driver(
     )
 
 
-def driven_route(config: Config, world: World, simulator: Simulator) -> Route:
-    """The route the ``loop`` or ``coverage`` driver follows: the world's route
-    ``driver.route``, or the coverage tour with lanes ``driver.spacing`` of its size apart.
+def driven_route(config: Config, world: World, simulator: Simulator) -> Route | None:
+    """The route the configured driver follows: the world's route ``driver.route`` for
+    ``loop``, the coverage tour with lanes ``driver.spacing`` of its size apart for
+    ``coverage``, and ``None`` for the drivers that follow none (``random``, ``script``).
 
     Raises:
         WorldError: the world has no route of that name, or no coverage tour.
@@ -749,7 +755,9 @@ def driven_route(config: Config, world: World, simulator: Simulator) -> Route:
     table = config.data["driver"]
     if table["use"] == "coverage":
         return coverage_route(simulator, float(table["spacing"]) * world.size)
-    return world.route(table["route"])
+    if table["use"] == "loop":
+        return world.route(table["route"])
+    return None
 
 
 def script_path(config: Config) -> Path:
