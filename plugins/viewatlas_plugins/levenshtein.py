@@ -53,7 +53,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, cast
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import NDArray
@@ -508,10 +508,10 @@ class Levenshtein:
         compatible = self.compatible
         dels: list[tuple[int, int]] = []  # (i in a, where in b)
         inss: list[tuple[int, int]] = []  # (where in a, j in b)
-        opcodes = cast(
-            "list[tuple[str, int, int, int, int]]",
-            _Levenshtein.opcodes(pa.symbols, pb.symbols).as_list(),
-        )
+        # RapidFuzz 4 types as_list(); earlier releases return Any: the annotation fits both.
+        opcodes: list[tuple[str, int, int, int, int]] = _Levenshtein.opcodes(
+            pa.symbols, pb.symbols
+        ).as_list()
         for tag, i1, i2, j1, j2 in opcodes:
             if tag == "equal":
                 for k in range(i2 - i1):
