@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, create_model
 
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.files import read_text
+from viewatlas.core.limits import MAX_TRAINING_PAIRS, parse_guarded
 from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
 from viewatlas.core.validation import (
     FINITE,
@@ -174,7 +175,7 @@ def config_over_defaults(data: Mapping[str, Any], source: str) -> Config:
 def _read_toml(path: Path) -> dict[str, Any]:
     text = read_text(path, "config file", ConfigError)
     try:
-        return tomllib.loads(text)
+        return parse_guarded(lambda: tomllib.loads(text), f"config file {path}", ConfigError)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {path} is not valid TOML: {exc}.") from None
 
@@ -186,8 +187,9 @@ def parse_override(item: str) -> tuple[str, Any]:
     if not sep or not key:
         raise ConfigError(f"--set {item!r} is not of the form KEY=VALUE.")
     raw = raw.strip()
+    what = f"--set {key}"
     try:
-        value = tomllib.loads(f"v = {raw}")["v"]
+        value = parse_guarded(lambda: tomllib.loads(f"v = {raw}"), what, ConfigError)["v"]
     except tomllib.TOMLDecodeError:
         value = raw
     return key, value
@@ -319,6 +321,11 @@ class _DriverRules(_Rules):
     steps: Annotated[int, integer(0)]
 
 
+class _TrainingRules(_Rules):
+    pairs: Annotated[int, integer(0, MAX_TRAINING_PAIRS)]
+    held_out: Annotated[int, integer(0, MAX_TRAINING_PAIRS)]
+
+
 _NAME = rule("a name", lambda v: isinstance(v, str))
 _NAMES = rule(
     "a list of names, none twice",
@@ -342,6 +349,7 @@ _FrameworkRules: type[BaseModel] = create_model(
     robot=(_RobotRules, ...),
     compass=(_CompassRules, ...),
     driver=(_DriverRules, ...),
+    training=(_TrainingRules, ...),
     **{s.name: (_ManyUse if s.many else _OneUse, ...) for s in SLOT_SPECS},  # type: ignore[call-overload]
 )
 

@@ -17,6 +17,7 @@ from viewatlas import __version__
 from viewatlas.core.atomic import write_text
 from viewatlas.core.errors import UserError
 from viewatlas.core.files import read_text
+from viewatlas.core.limits import MAX_MODEL_BYTES, parse_guarded
 
 MODEL_FORMAT = "viewatlas-model"
 MODEL_VERSION = 1
@@ -73,9 +74,9 @@ def load_model(path: Path | str) -> Model:
     path = Path(path)
     if path.is_dir():
         path = path / MODEL_FILE
-    text = read_text(path, "model file", ModelError)
+    text = read_text(path, "model file", ModelError, limit=MAX_MODEL_BYTES)
     try:
-        data = json.loads(text)
+        data = parse_guarded(lambda: json.loads(text), f"model file {path}", ModelError)
     except json.JSONDecodeError as exc:
         raise ModelError(
             f"model file {path} is corrupt or truncated (not valid JSON at line {exc.lineno})."

@@ -11,7 +11,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from importlib.resources.abc import Traversable
@@ -25,6 +25,20 @@ from pydantic import Field
 
 from viewatlas.core.errors import WorldError
 from viewatlas.core.geometry import polygon_distance, signed_area
+from viewatlas.core.limits import (
+    MAX_IMAGE_PIXELS,
+    MAX_IMAGE_SIDE,
+    MAX_OBSTACLES,
+    MAX_POLYGON_VERTICES,
+    MAX_ROUTE_POINTS,
+    MAX_ROUTES,
+    MAX_TEXT_BYTES,
+    MAX_WORLD_SIZE,
+    MAX_WORLD_VERTICES,
+    MIN_WORLD_SIZE,
+    check_size,
+    parse_guarded,
+)
 from viewatlas.core.validation import (
     Flag,
     Name,
@@ -198,6 +212,8 @@ class SidecarFile(Table):
     routes: Annotated[list[RouteTable], tables("routes")] = Field(default_factory=list)
 
 
+ZERO_AREA = 1e-12
+"""An obstacle whose area is at most this share of the workspace's has zero area (an error)."""
 DEFAULT_SIMPLIFY = 0.005
 """A PNG world's default contour tolerance, as a fraction of the size (0.5 %)."""
 BLACK_BELOW = 128
@@ -288,21 +304,52 @@ def _load_document(
 ) -> World:
     """Read, parse and validate a TOML world or a PNG world's sidecar."""
     try:
+        if isinstance(file, Path):
+            check_size(file.stat().st_size, MAX_TEXT_BYTES, label, WorldError)
         text = file.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise WorldError(f"{label}: not UTF-8 text, so not a TOML world.") from None
     except OSError as exc:
         raise WorldError(f"{label}: cannot be read ({exc.strerror or exc}).") from None
     try:
-        data = tomllib.loads(text)
+        data = parse_guarded(lambda: tomllib.loads(text), label, WorldError)
     except tomllib.TOMLDecodeError as exc:
         raise WorldError(f"{label}: not valid TOML: {exc}.") from None
+    _check_counts(data, label)
     source = file if isinstance(file, Path) else None
     if image is not None or "image" in data:
         return _load_png_world(data, label, folder, image, source)
     document = _declared(WorldFile, data, label)
     obstacles = [_polygon(o.polygon) for o in document.obstacles]
     return _assemble(document, document.name, obstacles, label, source, None)
+
+
+def _check_counts(data: dict[str, Any], label: str) -> None:
+    """The limits of :mod:`viewatlas.core.limits` on a world file's lists, checked on the
+    parsed document before anything is built from it."""
+    obstacles = data.get("obstacles")
+    if isinstance(obstacles, list):
+        _at_most(len(obstacles), MAX_OBSTACLES, label, "obstacles", "obstacles")
+        total = 0
+        for i, obstacle in enumerate(obstacles):
+            polygon = obstacle.get("polygon") if isinstance(obstacle, dict) else None
+            if isinstance(polygon, list):
+                where = f"obstacles[{i}].polygon"
+                _at_most(len(polygon), MAX_POLYGON_VERTICES, label, where, "vertices")
+                total += len(polygon)
+        _at_most(total, MAX_WORLD_VERTICES, label, "the obstacles", "vertices in all")
+    routes = data.get("routes")
+    if isinstance(routes, list):
+        _at_most(len(routes), MAX_ROUTES, label, "routes", "routes")
+        for j, route in enumerate(routes):
+            points = route.get("points") if isinstance(route, dict) else None
+            if isinstance(points, list):
+                _at_most(len(points), MAX_ROUTE_POINTS, label, f"routes[{j}].points", "points")
+
+
+def _at_most(count: int, limit: int, label: str, where: str, things: str) -> None:
+    if count > limit:
+        raise WorldError(f"{label}: {where} has {count} {things}; the limit is {limit}.")
 
 
 def _declared(model: type[_T], data: object, label: str) -> _T:
@@ -375,8 +422,15 @@ def _load_png_world(
     image_file = image if image is not None else _beside(folder, image_name)
     if not image_file.is_file():
         raise WorldError(f"{label}: image {image_name!r} does not exist.")
-    raw = np.frombuffer(image_file.read_bytes(), dtype=np.uint8)
-    grey = cv2.imdecode(raw, cv2.IMREAD_GRAYSCALE) if raw.size else None
+    if isinstance(image_file, Path):
+        check_size(image_file.stat().st_size, MAX_TEXT_BYTES, f"{label}: image", WorldError)
+    content = image_file.read_bytes()
+    _check_png_header(content, f"{label}: image {image_name!r}")
+    raw = np.frombuffer(content, dtype=np.uint8)
+    try:
+        grey = cv2.imdecode(raw, cv2.IMREAD_GRAYSCALE) if raw.size else None
+    except cv2.error:
+        grey = None
     if grey is None:
         raise WorldError(f"{label}: image {image_name!r} is not a readable image.")
     size = document.size
@@ -388,6 +442,24 @@ def _load_png_world(
     obstacles = obstacles_from_image(grey, size, simplify=simplify, where=where)
     labels = [f"obstacles[{i}] (a contour of {image_name})" for i in range(len(obstacles))]
     return _assemble(document, name, obstacles, label, source, labels)
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_png_header(content: bytes, where: str) -> None:
+    """A PNG world's image must be a PNG whose header's width and height are within
+    :data:`~viewatlas.core.limits.MAX_IMAGE_SIDE` and
+    :data:`~viewatlas.core.limits.MAX_IMAGE_PIXELS`: checked before it is decoded."""
+    if not content.startswith(_PNG_SIGNATURE) or content[12:16] != b"IHDR":
+        raise WorldError(f"{where} is not a readable image: a PNG world's image is a PNG.")
+    width = int.from_bytes(content[16:20], "big")
+    height = int.from_bytes(content[20:24], "big")
+    if max(width, height) > MAX_IMAGE_SIDE or width * height > MAX_IMAGE_PIXELS:
+        raise WorldError(
+            f"{where} is {width} x {height} pixels; the limit is {MAX_IMAGE_SIDE} pixels a "
+            f"side and {MAX_IMAGE_PIXELS} pixels in all."
+        )
 
 
 def _beside(folder: Traversable, name: str) -> Traversable:
@@ -442,6 +514,7 @@ def obstacles_from_image(
     if black.all():
         raise WorldError(f"{where} has no white (free) pixel.")
     top, bottom, left, right = _frame_widths(black)
+    inner = black[top : height - bottom, left : width - right].copy()
     black[:top] = 0
     black[height - bottom :] = 0
     black[:, :left] = 0
@@ -449,6 +522,11 @@ def obstacles_from_image(
     scale = size / width
     eps = DEFAULT_SIMPLIFY * size if simplify is None else simplify
     contours, _ = cv2.findContours(black, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    kept = [c for c in contours if max(cv2.boundingRect(c)[2:]) > 2]
+    if len(kept) > MAX_OBSTACLES:
+        raise WorldError(
+            f"{where} has {len(kept)} black regions; the limit is {MAX_OBSTACLES} obstacles."
+        )
     polygons: list[NDArray[np.float64]] = []
     for contour in contours:
         x, y, w, h = cv2.boundingRect(contour)
@@ -474,7 +552,34 @@ def obstacles_from_image(
         if signed_area(polygon) < 0.0:
             polygon = polygon[::-1]
         polygons.append(_polygon(polygon))
+    _check_frame_gaps(inner, where)
     return polygons
+
+
+FRAME_GAP_SHARE = 0.9
+"""A border line of a PNG world's image that is black over at least this share of its length,
+but not all of it, is a frame with a gap (an error), not an obstacle against the wall."""
+
+
+def _check_frame_gaps(inner: NDArray[Any], where: str) -> None:
+    """Raise when a border line of ``inner`` (the black pixels inside the full frame rows and
+    columns) is nearly all black."""
+    if inner.size == 0:
+        return
+    sides = {
+        "top": inner[0],
+        "bottom": inner[-1],
+        "left": inner[:, 0],
+        "right": inner[:, -1],
+    }
+    for side, line in sides.items():
+        share = float(line.mean())
+        if FRAME_GAP_SHARE <= share < 1.0:
+            raise WorldError(
+                f"{where} has a black frame with a gap on its {side} side ({share:.0%} of the "
+                "border line is black), which cannot be told from the obstacles inside it; "
+                "close the gap or remove the frame (the workspace walls already exist)."
+            )
 
 
 def _frame_widths(black: NDArray[Any]) -> tuple[int, int, int, int]:
@@ -534,14 +639,20 @@ def _validate(world: World, label: str, obstacle_labels: list[str] | None) -> No
     radius = world.robot.radius
     if not (math.isfinite(size) and size > 0.0):
         raise WorldError(f"{label}: size is {size:g}; it must be greater than 0.")
+    if not MIN_WORLD_SIZE <= size <= MAX_WORLD_SIZE:
+        raise WorldError(
+            f"{label}: size is {size:g}; it must be from {MIN_WORLD_SIZE:g} to "
+            f"{MAX_WORLD_SIZE:g}."
+        )
     if not (math.isfinite(radius) and 0.0 < radius < 0.5 * size):
         raise WorldError(
             f"{label}: robot.radius is {radius:g}; it must be greater than 0 and less than half "
             f"the size {size:g}."
         )
     names = obstacle_labels or [f"obstacles[{i}]" for i in range(len(world.obstacles))]
+    traced = obstacle_labels is not None  # a PNG's traced contours may be one pixel wide
     for name, polygon in zip(names, world.obstacles, strict=True):
-        _check_polygon(polygon, size, label, name)
+        _check_polygon(polygon, size, label, name, outline=not traced)
     start = world.robot.start
     _check_point((start.x, start.y), world, label, "robot.start", names)
     seen: dict[str, int] = {}
@@ -556,7 +667,9 @@ def _validate(world: World, label: str, obstacle_labels: list[str] | None) -> No
         _check_route(route, world, label, field, names)
 
 
-def _check_polygon(polygon: NDArray[np.float64], size: float, label: str, name: str) -> None:
+def _check_polygon(
+    polygon: NDArray[np.float64], size: float, label: str, name: str, *, outline: bool = True
+) -> None:
     if polygon.ndim != 2 or polygon.shape[1] != 2:
         raise WorldError(
             f"{label}: {name}.polygon has shape {polygon.shape}; it must be (n, 2) vertices."
@@ -577,6 +690,21 @@ def _check_polygon(polygon: NDArray[np.float64], size: float, label: str, name: 
         a, b = crossing
         raise WorldError(
             f"{label}: {name}.polygon is self-intersecting: its edges {a} and {b} cross; an "
+            "obstacle must be a simple polygon."
+        )
+    if not outline:
+        return
+    area = abs(signed_area(polygon))
+    if not area > ZERO_AREA * size * size:
+        raise WorldError(
+            f"{label}: {name}.polygon has zero area ({area:.3g}); an obstacle must enclose "
+            "some of the workspace."
+        )
+    retraced = retraced_edges(polygon)
+    if retraced is not None:
+        a, b = retraced
+        raise WorldError(
+            f"{label}: {name}.polygon goes back over itself along its edges {a} and {b}; an "
             "obstacle must be a simple polygon."
         )
 
@@ -636,9 +764,14 @@ def _check_route(route: Route, world: World, label: str, field: str, names: list
     if not world.obstacles:
         return
     edges, owner = _obstacle_edges(world)
-    distance = segment_distances(starts, ends, edges[:, 0:2], edges[:, 2:4])
-    nearest = distance.argmin(axis=1)
-    gap = distance[np.arange(count), nearest]
+    nearest = np.empty(count, dtype=np.intp)
+    gap = np.empty(count, dtype=np.float64)
+    rows = max(1, PAIRS_PER_CHUNK // len(edges))  # bounded memory for long routes
+    for first in range(0, count, rows):
+        chunk = slice(first, min(first + rows, count))
+        distance = segment_distances(starts[chunk], ends[chunk], edges[:, 0:2], edges[:, 2:4])
+        nearest[chunk] = distance.argmin(axis=1)
+        gap[chunk] = distance.min(axis=1)
     radius = world.robot.radius
     too_close = np.flatnonzero(gap < radius)
     if too_close.size:
@@ -696,28 +829,118 @@ def _cross(
     return result
 
 
+PAIRS_PER_CHUNK = 1 << 20
+"""How many pairs of edges (or of segments) one vectorised test holds at most, so that a large
+polygon or route is tested in bounded memory."""
+
+
+def _edge_pairs(
+    a: NDArray[np.float64], b: NDArray[np.float64]
+) -> Iterator[tuple[NDArray[np.intp], NDArray[np.intp]]]:
+    """The pairs ``i < j`` of non-adjacent edges ``a[k]-b[k]`` of a closed ring whose bounding
+    boxes overlap, in chunks of at most :data:`PAIRS_PER_CHUNK` (a sweep over the boxes sorted
+    by their least ``x``, so a polygon of many small edges costs about ``n log n``)."""
+    n = len(a)
+    low = np.minimum(a, b)
+    high = np.maximum(a, b)
+    start = np.arange(1, n + 1)
+    sweeps = []
+    for axis in (0, 1):  # sweep along the axis where fewer boxes overlap
+        order = np.argsort(low[:, axis], kind="stable")
+        end = np.searchsorted(low[order, axis], high[order, axis], side="right")
+        counts = np.maximum(end - start, 0)
+        sweeps.append((int(counts.sum()), axis, order, counts))
+    _, axis, order, counts = min(sweeps, key=lambda sweep: sweep[0])
+    other = 1 - axis
+    cumulative = np.cumsum(counts)
+    first = 0
+    while first < n:
+        base = cumulative[first - 1] if first else 0
+        last = int(np.searchsorted(cumulative, base + PAIRS_PER_CHUNK, side="right"))
+        last = max(last, first + 1)
+        rows = np.arange(first, min(last, n))
+        total = int(counts[rows].sum())
+        first = int(rows[-1]) + 1
+        if total == 0:
+            continue
+        p = np.repeat(rows, counts[rows])
+        offsets = np.arange(total) - np.repeat(np.cumsum(counts[rows]) - counts[rows], counts[rows])
+        q = start[p] + offsets
+        i, j = order[p], order[q]
+        i, j = np.minimum(i, j), np.maximum(i, j)
+        keep = (
+            (j - i > 1)
+            & ~((i == 0) & (j == n - 1))
+            & (low[i, other] <= high[j, other])
+            & (low[j, other] <= high[i, other])
+        )
+        if keep.any():
+            yield i[keep], j[keep]
+
+
 def crossing_edges(polygon: NDArray[np.float64]) -> tuple[int, int] | None:
     """The first pair of non-adjacent edges that properly cross, or ``None`` for a simple one.
 
-    Edge ``i`` runs from vertex ``i`` to vertex ``i + 1``. Every pair is tested at once.
+    Edge ``i`` runs from vertex ``i`` to vertex ``i + 1``; "first" is the least ``(i, j)`` of
+    the first chunk of pairs that has one (the least of all for a polygon of one chunk). Only
+    pairs whose bounding boxes overlap are tested, in chunks (:func:`_edge_pairs`).
     """
     n = len(polygon)
     if n < 4:
         return None
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))
-    i, j = i[keep], j[keep]
-    d1 = _cross(a[i], b[i], a[j])
-    d2 = _cross(a[i], b[i], b[j])
-    d3 = _cross(a[j], b[j], a[i])
-    d4 = _cross(a[j], b[j], b[i])
-    proper = np.flatnonzero((d1 * d2 < 0.0) & (d3 * d4 < 0.0))
-    if proper.size == 0:
+    a = np.asarray(polygon, dtype=np.float64)
+    b = np.roll(a, -1, axis=0)
+    for i, j in _edge_pairs(a, b):
+        d1 = _cross(a[i], b[i], a[j])
+        d2 = _cross(a[i], b[i], b[j])
+        d3 = _cross(a[j], b[j], a[i])
+        d4 = _cross(a[j], b[j], b[i])
+        proper = np.flatnonzero((d1 * d2 < 0.0) & (d3 * d4 < 0.0))
+        if proper.size:
+            k = proper[np.lexsort((j[proper], i[proper]))[0]]
+            return int(i[k]), int(j[k])
+    return None
+
+
+def retraced_edges(polygon: NDArray[np.float64]) -> tuple[int, int] | None:
+    """The first pair of edges along which the ring goes back over itself, or ``None``.
+
+    That is two consecutive edges that turn back by half a turn (a spike), or two non-adjacent
+    edges that lie on one line and overlap over a length: an outline of zero width there, which
+    the crossing test (:func:`crossing_edges`) does not see.
+    """
+    n = len(polygon)
+    if n < 3:
         return None
-    k = int(proper[0])
-    return int(i[k]), int(j[k])
+    a = np.asarray(polygon, dtype=np.float64)
+    b = np.roll(a, -1, axis=0)
+    edge = b - a
+    after = np.roll(edge, -1, axis=0)
+    turn = edge[:, 0] * after[:, 1] - edge[:, 1] * after[:, 0]
+    dot = np.einsum("ij,ij->i", edge, after)
+    spikes = np.flatnonzero((turn == 0.0) & (dot < 0.0))
+    best: tuple[int, int] | None = None
+    if spikes.size:
+        k = int(spikes[0])
+        best = (k, (k + 1) % n) if k + 1 < n else (0, k)
+    if n < 4:
+        return best
+    for i, j in _edge_pairs(a, b):
+        collinear = (_cross(a[i], b[i], a[j]) == 0.0) & (_cross(a[i], b[i], b[j]) == 0.0)
+        if not collinear.any():
+            continue
+        i, j = i[collinear], j[collinear]
+        d = edge[i]
+        length2 = np.einsum("ij,ij->i", d, d)
+        t0 = np.einsum("ij,ij->i", a[j] - a[i], d)
+        t1 = np.einsum("ij,ij->i", b[j] - a[i], d)
+        overlap = np.minimum(np.maximum(t0, t1), length2) - np.maximum(np.minimum(t0, t1), 0.0)
+        hits = np.flatnonzero((length2 > 0.0) & (overlap > 0.0))
+        if hits.size:
+            k = hits[np.lexsort((j[hits], i[hits]))[0]]
+            found = (int(i[k]), int(j[k]))
+            return found if best is None else min(best, found)
+    return best
 
 
 def _point_segment_distance(
