@@ -259,38 +259,11 @@ def _cmd_check_plugin(args: argparse.Namespace, out: TextIO) -> int:
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.core.config import load_config
-    from viewatlas.core.slots import SLOT_SPECS
     from viewatlas.host import PluginHost
+    from viewatlas.runs.effective import describe_effective
 
     config = load_config(args.config, args.overrides)
-    host = PluginHost()
-    for spec in SLOT_SPECS:
-        slot = spec.name
-        selected = config.selected(slot)
-        kind = "ordered list" if spec.many else "one"
-        out.write(f"{slot} ({kind}; selected: {', '.join(selected) or 'none'}): {spec.summary}\n")
-        protocol, context = spec.protocol_ref, spec.context_ref
-        out.write(f"    contract {protocol}; a factory gets (options, {context})\n")
-        registry = host.registry(slot)
-        if not len(registry):
-            out.write("    (no implementation registered)\n")
-        for impl in registry:
-            mark = "*" if impl.name in selected else " "
-            prov = impl.provenance
-            dist = f"{prov.distribution} {prov.version}" if prov.distribution else "no distribution"
-            out.write(f"  {mark} {impl.name:<18} {impl.module}  [{dist}]\n")
-            if impl.summary:
-                out.write(f"      {impl.summary}\n")
-            options = impl.default_options()
-            if options:
-                shown = ", ".join(f"{k}={v!r}" for k, v in options.items())
-                out.write(f"      options: {shown}\n")
-        for name in selected:
-            if name not in registry and ":" not in name:
-                from viewatlas.core.registry import unknown_name_message
-
-                out.write(f"  ! {unknown_name_message(slot, name, registry.names())}\n")
-    out.write("* = selected by the configuration\n")
+    out.write(describe_effective(config, PluginHost()))
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -68,9 +69,40 @@ def test_plugins_lists_every_slot_and_marks_the_selected(
         "loop_filters",
         "observers",
     ):
-        assert text.count(f"\n{slot} (") + text.startswith(f"{slot} (") == 1
+        assert text.count(f"\n# {slot}: ") == text.count(f"\n[{slot}]\n") == 1
     assert "* range1d" in text and "viewatlas_plugins.range1d" in text
     assert "* images" in text
+
+
+def test_plugins_shows_the_values_in_effect_as_toml_in_the_order_they_apply(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mine = tmp_path / "mine.toml"
+    mine.write_text('[loop_filters]\nuse = ["compass", "uniformity"]\n')
+    args = ["plugins", "--config", str(mine), "--set", "loop_filters.compass.limit_deg=9"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    data = tomllib.loads(text)  # the listing is TOML: what is not a value is a comment
+    assert data["loop_filters"] == {
+        "use": ["compass", "uniformity"],
+        "compass": {"limit_deg": 9.0},
+        "uniformity": {"min_symbols": 5, "min_kinds": 2, "min_bearing_span_deg": 20.0},
+    }
+    assert data["heavy_change"]["anchor"] == {"motion_commands": 3.0}
+    assert data["inverse_memory"]["range_bins"][:2] == [0.5, 0.675]  # a list, not a tuple
+    lines = text.splitlines()
+    assert re.search(r"^use = \[\"compass\", \"uniformity\"\] +# --config .*mine.toml$", text, re.M)
+    assert re.search(r"^limit_deg = 9.0 +# --set$", text, re.M)
+    assert re.search(r"^min_symbols = 5 +# default config$", text, re.M)
+    assert re.search(r"^min_kinds = 2 +# plugin default$", text, re.M)
+    assert re.search(r"^compatible_replace = true +# plugin default$", text, re.M)
+    compass = lines.index("[loop_filters.compass]  # applied 1st")
+    assert compass < lines.index("[loop_filters.uniformity]  # applied 2nd")
+    # Read back, the listing gives the same values.
+    again = tmp_path / "listed.toml"
+    again.write_text(text)
+    assert main(["plugins", "--config", str(again)]) == 0
+    assert tomllib.loads(capsys.readouterr().out) == data
 
 
 def test_plugins_marks_a_selection_that_does_not_exist(capsys: pytest.CaptureFixture[str]) -> None:

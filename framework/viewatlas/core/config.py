@@ -24,6 +24,17 @@ from pydantic import BaseModel, ConfigDict, create_model
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.files import read_text
 from viewatlas.core.limits import MAX_TRAINING_PAIRS, parse_guarded
+from viewatlas.core.slot_tables import (
+    ANCHOR_SLOT,
+    OptionsTable,
+    kept_options,
+    merge_slot_table,
+    selected_options,
+    source_of,
+)
+from viewatlas.core.slot_tables import ANCHOR_TABLE as ANCHOR_TABLE
+from viewatlas.core.slot_tables import DEFAULT_SOURCE as DEFAULT_SOURCE
+from viewatlas.core.slot_tables import SET_SOURCE as SET_SOURCE
 from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
 from viewatlas.core.validation import (
     FINITE,
@@ -35,11 +46,6 @@ from viewatlas.core.validation import (
     rule,
     validate_options,
 )
-
-DEFAULT_SOURCE = "the embedded default config"
-ANCHOR_TABLE = "anchor"
-"""The sub-table of ``[heavy_change]`` with the options of the anchor test's instance."""
-SET_SOURCE = "--set"
 
 
 def default_text() -> str:
@@ -68,13 +74,7 @@ class Config:
 
     def source(self, dotted: str) -> str:
         """Where the value at ``dotted`` came from (a file, ``--set`` or the default)."""
-        parts = dotted.split(".")
-        while parts:
-            key = ".".join(parts)
-            if key in self.sources:
-                return self.sources[key]
-            parts.pop()
-        return DEFAULT_SOURCE
+        return source_of(self.sources, dotted)
 
     def selected(self, slot: str) -> list[str]:
         """The implementation names selected for ``slot`` (one, or a list for multi-slots)."""
@@ -83,19 +83,30 @@ class Config:
             return list(use)
         return [use] if use else []
 
-    def plugin_table(self, slot: str, name: str) -> dict[str, Any]:
-        """The options table the config gives implementation ``name`` of ``slot``."""
-        table = self.data.get(slot, {})
-        if slot in MULTI_SLOTS:
-            sub = table.get(name, {})
-            return dict(sub) if isinstance(sub, Mapping) else {}
-        return {k: v for k, v in table.items() if k not in ("use", ANCHOR_TABLE)}
+    def plugin_table(self, slot: str, name: str) -> OptionsTable:
+        """The options table the config gives implementation ``name`` of ``slot``, with where
+        each option was set (:class:`~viewatlas.core.slot_tables.OptionsTable`).
 
-    def anchor_table(self) -> dict[str, Any]:
+        For a single slot, the options of an implementation that is not selected are those
+        kept under its name (:mod:`viewatlas.core.slot_tables`).
+        """
+        table = self.data.get(slot, {})
+        if slot in MULTI_SLOTS or name != table.get("use"):
+            return kept_options(table, slot, name, self.sources)
+        return selected_options(table, slot, self.sources)
+
+    def anchor_table(self) -> OptionsTable:
         """The options that differ for the heavy-change test against a neighbourhood's anchor
-        (``[heavy_change.anchor]``), which compares views several commands apart."""
-        sub = self.data.get("heavy_change", {}).get(ANCHOR_TABLE, {})
-        return dict(sub) if isinstance(sub, Mapping) else {}
+        (``[heavy_change.anchor]``), which compares views several commands apart; they belong
+        to the selected heavy-change test."""
+        table = self.data.get(ANCHOR_SLOT, {})
+        return selected_options(table, ANCHOR_SLOT, self.sources, anchor=True)
+
+    def anchor_options(self) -> OptionsTable:
+        """The whole options table of the anchor instance: the selected heavy-change test's
+        options with :meth:`anchor_table` over them."""
+        name = str(self.data.get(ANCHOR_SLOT, {}).get("use", ""))
+        return self.plugin_table(ANCHOR_SLOT, name) | self.anchor_table()
 
     def with_values(self, values: Mapping[str, Any], source: str = SET_SOURCE) -> Config:
         """A copy with dotted keys set (checked like ``--set``)."""
@@ -150,8 +161,11 @@ def load_config(
         path = Path(path)
         user = _read_toml(path)
         _merge(data, user, str(path), sources, prefix="")
-    for item in overrides:
-        key, value = parse_override(item)
+    parsed = [parse_override(item) for item in overrides]
+    # The --set values are one layer: a slot's `use` comes first, so that the options given
+    # beside it belong to the implementation it selects (viewatlas.core.slot_tables).
+    parsed.sort(key=lambda kv: not _is_selection(kv[0]))
+    for key, value in parsed:
         _set_dotted(data, key, value, SET_SOURCE, sources)
     _check_framework_values(data, sources)
     return Config(data, sources)
@@ -195,6 +209,12 @@ def parse_override(item: str) -> tuple[str, Any]:
     return key, value
 
 
+def _is_selection(key: str) -> bool:
+    """Whether a dotted key is a slot's ``use``."""
+    slot, _, rest = key.partition(".")
+    return slot in SLOTS and rest == "use"
+
+
 def _is_plugin_area(parts: Sequence[str]) -> bool:
     """Whether a dotted key lies in a slot's plugin options (checked later, by the host)."""
     return len(parts) >= 2 and parts[0] in SLOTS and parts[1] != "use"
@@ -212,6 +232,9 @@ def _merge(
         parts = dotted.split(".")
         if key not in base and not _is_plugin_area(parts):
             raise ConfigError(_unknown_key(dotted, source))
+        if not prefix and key in SLOTS and isinstance(value, Mapping):
+            merge_slot_table(base[key], value, key, source, sources)
+            continue
         if isinstance(value, Mapping) and isinstance(base.get(key), dict):
             _merge(base[key], value, source, sources, prefix=f"{dotted}.")
             continue
@@ -226,6 +249,12 @@ def _set_dotted(
     data: dict[str, Any], key: str, value: Any, source: str, sources: dict[str, str]
 ) -> None:
     parts = key.split(".")
+    if len(parts) >= 2 and parts[0] in SLOTS and isinstance(data.get(parts[0]), dict):
+        nested: Any = value
+        for part in reversed(parts[1:]):
+            nested = {part: nested}
+        merge_slot_table(data[parts[0]], nested, parts[0], source, sources)
+        return
     node = data
     for i, part in enumerate(parts[:-1]):
         child = node.get(part)
@@ -378,10 +407,17 @@ def build_options(options_type: type | None, table: Mapping[str, Any], where: st
     Raises:
         ConfigError: a key the plugin does not have, or a value of the wrong type.
     """
+    origins: Mapping[str, str] = getattr(table, "origins", {})
+
+    def set_in(key: str) -> str:  # where the config set the option, if known
+        return f" ({origins[key]})" if key in origins else ""
+
     if options_type is None:
         if table:
             key = next(iter(table))
-            raise ConfigError(f"unknown option {key!r} for {where}: it takes no options.")
+            raise ConfigError(
+                f"unknown option {key!r} for {where}{set_in(key)}: it takes no options."
+            )
         return None
     fields = {f.name: f for f in dataclasses.fields(options_type)}
     defaults = dataclasses.asdict(options_type())
@@ -389,8 +425,10 @@ def build_options(options_type: type | None, table: Mapping[str, Any], where: st
     for key, value in table.items():
         if key not in fields:
             known = ", ".join(sorted(fields)) or "none"
-            raise ConfigError(f"unknown option {key!r} for {where}; its options are: {known}.")
-        coerced = _coerce_like(defaults[key], value, key, where)
+            raise ConfigError(
+                f"unknown option {key!r} for {where}{set_in(key)}; its options are: {known}."
+            )
+        coerced = _coerce_like(defaults[key], value, key, f"{where}{set_in(key)}")
         if isinstance(defaults[key], tuple):
             coerced = tuple(coerced)
         values[key] = coerced

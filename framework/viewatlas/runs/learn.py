@@ -123,7 +123,7 @@ def build_components(
     name = names["heavy_change"][0]
     reference_test = heavy_change
     if config.anchor_table():
-        table = {**config.plugin_table("heavy_change", name), **config.anchor_table()}
+        table = config.anchor_options()
         anchor = ComponentContext(limits, rng_for(seed, "heavy_change", name, "anchor"))
         reference_test = host.build("heavy_change", name, table, anchor)
     memory = one("inverse_memory")
