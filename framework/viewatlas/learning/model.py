@@ -22,6 +22,10 @@ from viewatlas.core.limits import MAX_MODEL_BYTES, parse_guarded
 MODEL_FORMAT = "viewatlas-model"
 MODEL_VERSION = 1
 MODEL_FILE = "model.json"
+CHECKPOINT_FILE = "checkpoint.json"
+"""A model of a run still in progress: ``learn`` writes one at every lap (and at the end of
+training), in the format of ``model.json``, and renames it onto ``model.json`` when the run
+ends well. A run that was killed leaves it behind for ``--resume``."""
 
 
 class ModelError(UserError):
@@ -99,3 +103,28 @@ def load_model(path: Path | str) -> Model:
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"model file {path} is incomplete: missing {exc}.") from None
+
+
+def latest_model(path: Path | str) -> tuple[Model, Path]:
+    """The model to resume from ``path`` and the file it was read from.
+
+    ``path`` is a model file, or a run folder: then the one of ``model.json`` and
+    ``checkpoint.json`` that has driven further (``run.steps``; ``model.json`` on a tie), so
+    that a run killed while continuing a finished one resumes from its last checkpoint.
+
+    Raises:
+        ModelError: neither file exists, or the one chosen cannot be read.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return load_model(path), path
+    found = [f for f in (path / MODEL_FILE, path / CHECKPOINT_FILE) if f.is_file()]
+    if not found:
+        raise ModelError(f"{path} holds no {MODEL_FILE} and no {CHECKPOINT_FILE} to resume.")
+    models = [(load_model(f), f) for f in found]
+
+    def steps(model: Model) -> int:
+        value = model.run.get("steps")
+        return value if isinstance(value, int) and not isinstance(value, bool) else -1
+
+    return max(models, key=lambda pair: steps(pair[0]))

@@ -6,6 +6,10 @@ training, learning, writing, evaluation and images), each timed into ``stage_sec
 ends by writing the same records: ``report.json`` (what it measured, with ``stage_seconds``),
 ``config.toml`` and ``run.json`` (the resolved config, the seed, the plugins with their
 versions, the world or log), all atomically.
+
+While it runs, the job holds its output folder (:func:`viewatlas.core.folders.output_folder`):
+a second process asking for the same folder is refused, and the temporary files of a run that
+was killed there are removed first.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import Any
 
 from viewatlas.core.atomic import write_json
 from viewatlas.core.config import Config
+from viewatlas.core.folders import output_folder
 from viewatlas.host import PluginHost
 from viewatlas.runs.runinfo import write_run_info
 
@@ -56,16 +61,29 @@ class Job:
 
     def run(self) -> list[Path]:
         """Run every stage in order, timing each, then write the records (``report.json``
-        with ``stage_seconds``, ``config.toml``, ``run.json``); return the files written."""
+        with ``stage_seconds``, ``config.toml``, ``run.json``) and :meth:`finish`; return the
+        files written.
+
+        Raises:
+            FolderBusyError: another process is writing into the output folder.
+        """
         written: list[Path] = []
-        for name, stage in self.stages():
-            started = time.perf_counter()
-            written += stage() or ()
-            seconds = time.perf_counter() - started
-            self.stage_seconds[name] = self.stage_seconds.get(name, 0.0) + seconds
-        report = self.report()
-        report["stage_seconds"] = {k: round(v, 3) for k, v in self.stage_seconds.items()}
-        return written + self.write_records(report)
+        with output_folder(self.out_dir):
+            for name, stage in self.stages():
+                started = time.perf_counter()
+                written += stage() or ()
+                seconds = time.perf_counter() - started
+                self.stage_seconds[name] = self.stage_seconds.get(name, 0.0) + seconds
+            report = self.report()
+            report["stage_seconds"] = {k: round(v, 3) for k, v in self.stage_seconds.items()}
+            written += self.write_records(report)
+            return written + self.finish()
+
+    def finish(self) -> list[Path]:
+        """The last step of a run that succeeded, after the records; return the files it
+        wrote. A job whose result replaces a file the user gave (``learn --resume``) writes it
+        here, so that a run that fails earlier leaves that file as it was."""
+        return []
 
     def plugins(self) -> dict[str, Any]:
         """Every plugin the job used, per slot, with its distribution and version."""
@@ -78,7 +96,11 @@ class Job:
     def write_records(self, report: Mapping[str, Any]) -> list[Path]:
         """Write ``report.json``, ``config.toml`` and ``run.json``; return their paths."""
         written = [write_json(self.out_dir / "report.json", dict(report))]
-        written += write_run_info(
+        return written + self.write_run_info()
+
+    def write_run_info(self) -> list[Path]:
+        """Write ``config.toml`` and ``run.json``; return their paths."""
+        return write_run_info(
             self.out_dir,
             self.config,
             self.host,
@@ -86,4 +108,3 @@ class Job:
             plugins=self.plugins(),
             world=self.ran_on(),
         )
-        return written

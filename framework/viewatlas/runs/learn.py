@@ -9,11 +9,20 @@ Stages: (1) the inverse memory is trained on random cause-and-effect pairs (its 
 the paper); (2) the robot is driven and the learner builds VIEWS and ATLAS, with the per-lap
 statistics of Fig. 3; (3) one extra lap is driven with the atlas frozen, to measure
 localisation; (4) the model, the statistics, the images and the report are written.
+
+A run checkpoints: at the end of training, at every lap and at least every
+:data:`CHECKPOINT_SECONDS` of learning it writes ``checkpoint.json`` (a model file)
+atomically, and only when everything else is written does that file become ``model.json``.
+``--resume`` after a kill at any moment continues from the last checkpoint to the model, the
+``stats.csv`` and the report an uninterrupted run writes; a run that fails leaves the model it
+was resumed from untouched.
 """
 
 from __future__ import annotations
 
+import os
 import time
+import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,15 +41,23 @@ from viewatlas.core.contracts import (
     ViewEncoder,
 )
 from viewatlas.core.errors import ConfigError
+from viewatlas.core.files import read_text
 from viewatlas.core.seeding import rng_for
 from viewatlas.drawing import save_figure, statistics_figure
 from viewatlas.host import PluginHost
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
-from viewatlas.learning.model import MODEL_FILE, Model, ModelError, load_model, save_model
+from viewatlas.learning.model import (
+    CHECKPOINT_FILE,
+    MODEL_FILE,
+    Model,
+    ModelError,
+    latest_model,
+    save_model,
+)
 from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runs.job import Job, Stage
-from viewatlas.runs.runinfo import describe_plugins, resolved_config, world_record
+from viewatlas.runs.runinfo import CONFIG_FILE, describe_plugins, resolved_config, world_record
 from viewatlas.runs.session import Session
 from viewatlas.runs.training import collect_pairs, memory_error
 from viewatlas.truth.evaluation import GroundTruth, Thresholds
@@ -49,6 +66,10 @@ from viewatlas.world.world import load_world
 
 LOCALISATION_STEPS = 1000
 """Steps of the frozen localisation drive for drivers without laps."""
+
+CHECKPOINT_SECONDS = 30.0
+"""The longest stretch of learning between two checkpoints (for drivers without laps, or
+long laps); a checkpoint is also written at every lap."""
 
 
 @dataclass(frozen=True)
@@ -82,18 +103,18 @@ class Components:
         host: PluginHost,
         plugins: dict[str, Any],
         run: dict[str, Any],
-        geography: Geography,
+        extra: dict[str, Any],
     ) -> Model:
         """The model a run of these components learnt: the learner's and the memory's state,
-        the resolved config, the plugins used, what the run records (``run``) and T's
-        regions. ``learn`` and ``replay`` both save this."""
+        the resolved config, the plugins used, what the run records (``run``) and what else
+        it stores (``extra``: T's regions). ``learn`` and ``replay`` both save this."""
         return Model(
             learner=learner.state(),
             memory=self.memory.state(),
             config=resolved_config(config, host).data,
             plugins=plugins,
             run=run,
-            extra={GEOGRAPHY_KEY: geography.to_dict()},
+            extra=extra,
         )
 
 
@@ -145,7 +166,8 @@ class LearnRun(Job):
     Args:
         config: the resolved configuration (the world is ``config.data["world"]``).
         out_dir: where the outputs go.
-        resume: a run folder (or model file) to continue from, or ``None``.
+        resume: a run folder (its ``model.json`` or, after a kill, its ``checkpoint.json``:
+            whichever has driven further) or a model file to continue from, or ``None``.
         progress: show progress bars.
         command: the command line, recorded in ``run.json``.
     """
@@ -159,9 +181,9 @@ class LearnRun(Job):
         progress: bool = True,
         command: Sequence[str] = (),
     ) -> None:
-        self.model: Model | None = load_model(resume) if resume is not None else None
-        if self.model is not None:
-            config = _resumed_config(config, self.model)
+        self.model: Model | None = None
+        if resume is not None:
+            self.model, config = _resumed(resume, config)
         super().__init__(config, out_dir, progress=progress, command=command)
         self.world = load_world(config.data["world"])
         self.session = Session(config, self.host, self.world, connect=False)
@@ -179,6 +201,7 @@ class LearnRun(Job):
         self.learning_seconds = 0.0
         self.learning_steps = 0
         self.learnt_steps = 0  # the learner's steps before the localisation lap
+        self.checkpointed_at = time.perf_counter()
 
     # -- stages -----------------------------------------------------------------------
 
@@ -192,16 +215,19 @@ class LearnRun(Job):
         sensor = session.make_sensor("training")
         total = table["pairs"] + table["held_out"]
         with tqdm(total=total, unit="pair", desc="training", disable=not self.progress) as bar:
-            count = table["pairs"]
             rng = rng_for(seed, "training")
-            pairs = collect_pairs(session, encoder, count, rng, sensor=sensor)
+            pairs = collect_pairs(
+                session, encoder, table["pairs"], rng, sensor=sensor, progress=bar.update
+            )
+            bar.set_postfix_str("fitting the memory")
             memory.train(pairs)
-            bar.update(count)
-            count = table["held_out"]
+            bar.set_postfix_str("held-out pairs")
             rng = rng_for(seed, "held-out")
-            held = collect_pairs(session, encoder, count, rng, sensor=sensor)
-            bar.update(count)
-        error = memory_error(memory, held, self.session.limits)
+            held = collect_pairs(
+                session, encoder, table["held_out"], rng, sensor=sensor, progress=bar.update
+            )
+            bar.set_postfix_str("measuring the memory")
+            error = memory_error(memory, held, self.session.limits)
         self.memory_figures = {
             "memory_rmse_turn_deg": error.rmse_turn_deg,
             "memory_rmse_move": error.rmse_move,
@@ -221,6 +247,8 @@ class LearnRun(Job):
             steps = int(self.model.run["steps"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelError(f"the model to resume is incomplete or corrupt: {exc}.") from None
+        if steps < 0:
+            raise ModelError(f"the model to resume is corrupt: it records {steps} steps driven.")
         self.statistics.connect(self.learner)
         self.memory_figures = dict(self.model.run["memory"])
         self.truth.adopt(self.learner)
@@ -242,8 +270,13 @@ class LearnRun(Job):
         if self.model is not None:
             self._restore(self.driver)
         else:
+            # A checkpoint here is an interrupted run's that this one replaces; config.toml is
+            # what --resume starts again from if this run is killed in training.
+            (self.out_dir / CHECKPOINT_FILE).unlink(missing_ok=True)
+            self.write_run_info()
             self.train_memory()
             self.learner.start(self.session.sense())
+            self.save_checkpoint()
 
     def learn(self) -> None:
         """Stage "learning": drive and learn until the driver stops."""
@@ -266,6 +299,7 @@ class LearnRun(Job):
             def close_laps() -> None:
                 # The driver counts a lap as it hands out the first command of the next one,
                 # or as it stops after the last.
+                lapped = driver.laps_done > statistics.laps
                 while driver.laps_done > statistics.laps:
                     statistics.end_lap()
                     bar.set_postfix(
@@ -273,6 +307,8 @@ class LearnRun(Job):
                         views=len(self.learner.atlas.views),
                         active=len(self.learner.atlas),
                     )
+                if lapped or time.perf_counter() - self.checkpointed_at > CHECKPOINT_SECONDS:
+                    self.save_checkpoint()
 
             while (command := driver.next_command(self.session.pose)) is not None:
                 close_laps()
@@ -293,22 +329,29 @@ class LearnRun(Job):
             return
         limits, simulator = self.session.limits, self.session.simulator
         driver: Driver
+        total: int | None
         route = driven_route(self.config, self.world, simulator)
         if route is not None:
             # The way the atlas was learnt: one lap, or one each way round when it holds both.
             direction = str(self.config.data["driver"]["direction"])
             laps = 2 if direction == "both" else 1
             driver = LoopDriver(route, limits, laps=laps, simulator=simulator, direction=direction)
+            # known only once driven: the last learnt lap's length is the bar's estimate
+            increments = self.statistics.increments
+            total = increments[-1].commands * laps if increments else None
         else:
             rng = rng_for(self.config.seed, "driver", "localisation")
             driver = RandomDriver(limits, simulator, rng, steps=LOCALISATION_STEPS)
+            total = LOCALISATION_STEPS
         self.statistics.disconnect(self.learner)  # the frozen lap is not a learning lap
         self.truth.measuring_localisation = True
+        bar = tqdm(total=total, unit="cmd", desc="localising", disable=not self.progress)
         try:
-            with self.learner.frozen_atlas():
+            with self.learner.frozen_atlas(), bar:
                 for command in iter(lambda: driver.next_command(simulator.pose), None):
                     done, view = self.session.step(command)
                     self.learner.process(done.executed, view)
+                    bar.update(1)
         finally:
             self.truth.measuring_localisation = False
 
@@ -325,18 +368,29 @@ class LearnRun(Job):
             **describe_plugins(self.host, self.components.names),
         }
 
-    def save_model(self) -> Path:
-        """Write ``model.json`` atomically (the state before the localisation lap)."""
+    def save_checkpoint(self, *, last: bool = False) -> Path:
+        """Write the state learnt so far to ``checkpoint.json`` atomically.
+
+        Args:
+            last: the learning is over: T's regions are grouped (``Geography.automatic``)
+                for the model this checkpoint becomes. Earlier checkpoints carry the regions
+                of the model resumed, so that the final grouping is the same either way.
+        """
         run = {
             "steps": self.learner.step,
             "statistics": self.statistics.to_dict(),
             "evaluation": self.truth.state(),
             "memory": self.memory_figures,
         }
+        if last:
+            extra = {GEOGRAPHY_KEY: self.geography().to_dict()}
+        else:
+            extra = dict(self.model.extra) if self.model is not None else {}
         model = self.components.model(
-            self.learner, self.config, self.host, self.plugins(), run, self.geography()
+            self.learner, self.config, self.host, self.plugins(), run, extra
         )
-        return save_model(self.out_dir / MODEL_FILE, model)
+        self.checkpointed_at = time.perf_counter()
+        return save_model(self.out_dir / CHECKPOINT_FILE, model)
 
     def geography(self) -> Geography:
         """T's regions for the model: the districts grouped anew, and the regions named in
@@ -392,22 +446,60 @@ class LearnRun(Job):
         ]
 
     def write_learnt(self) -> list[Path]:
-        """Stage "writing": ``model.json`` and ``stats.csv``."""
-        return [self.save_model(), self.statistics.write_csv(self.out_dir / "stats.csv")]
+        """Stage "writing": the last checkpoint (the model, the state before the localisation
+        lap; it becomes ``model.json`` in :meth:`finish`) and ``stats.csv``."""
+        self.save_checkpoint(last=True)
+        return [self.statistics.write_csv(self.out_dir / "stats.csv")]
+
+    def finish(self) -> list[Path]:
+        """Everything else is written: the last checkpoint becomes ``model.json`` (one
+        rename, so a reader sees the old model or the new one)."""
+        model = self.out_dir / MODEL_FILE
+        os.replace(self.out_dir / CHECKPOINT_FILE, model)
+        return [model]
 
     def draw(self) -> list[Path]:
-        """Stage "images": ``stats.png`` and the observers' files."""
-        figure = save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png")
-        return [figure, *self.session.close(self.out_dir)]
+        """Stage "images": ``stats.png`` and the observers' files (a progress bar when it
+        takes more than a second)."""
+        total = 1 + len(self.session.observers)
+        with tqdm(
+            total=total, unit="figure", desc="images", delay=1.0, disable=not self.progress
+        ) as bar:
+            figure = save_figure(statistics_figure(self.statistics), self.out_dir / "stats.png")
+            bar.update(1)
+            return [figure, *self.session.close(self.out_dir, progress=bar.update)]
 
 
-def _resumed_config(config: Config, model: Model) -> Config:
-    """The model's own configuration, with the driver's laps and steps taken from ``config``.
+def _resumed(resume: Path, config: Config) -> tuple[Model | None, Config]:
+    """The model to continue and the configuration to learn with, for ``--resume``.
+
+    A run folder killed before training ended holds no model yet, only the ``config.toml``
+    the run wrote as it started: the run then starts again with that configuration.
+
+    Raises:
+        ModelError: nothing to resume, or a model or ``config.toml`` that cannot be read.
+    """
+    started = resume / CONFIG_FILE
+    models = (resume / MODEL_FILE, resume / CHECKPOINT_FILE)
+    if resume.is_dir() and started.is_file() and not any(f.is_file() for f in models):
+        text = read_text(started, "configuration", ModelError)
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ModelError(f"{started} is not valid TOML: {exc}.") from None
+        return None, _resumed_config(config, data)
+    model = latest_model(resume)[0]
+    return model, _resumed_config(config, model.config)
+
+
+def _resumed_config(config: Config, recorded: dict[str, Any]) -> Config:
+    """The configuration a model (or a run that stopped in training) recorded, with the
+    driver's laps and steps taken from ``config``.
 
     Resuming must learn with the plugins and options the model was learnt with; only how far
     to drive may change.
     """
-    data = dict(model.config)
+    data = dict(recorded)
     try:
         driver = dict(data["driver"])
     except (KeyError, TypeError):

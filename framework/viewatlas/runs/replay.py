@@ -49,7 +49,7 @@ from viewatlas.drawing import (
 )
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
-from viewatlas.learning.geography import Geography
+from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
 from viewatlas.learning.model import MODEL_FILE, save_model
 from viewatlas.learning.statistics import LapStatistics
@@ -477,8 +477,9 @@ class ReplayRun(Job):
         atlas = self.learner.atlas
         run = {"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures}
         geography = Geography.automatic(atlas, self.config.seed)
+        extra = {GEOGRAPHY_KEY: geography.to_dict()}
         model = self.components.model(
-            self.learner, self.config, self.host, self.plugins(), run, geography
+            self.learner, self.config, self.host, self.plugins(), run, extra
         )
         out = self.out_dir
         return [
@@ -492,7 +493,9 @@ class ReplayRun(Job):
         ``pr.png``."""
         atlas = self.learner.atlas
         out = self.out_dir
-        written = [save_figure(statistics_figure(self.statistics), out / "stats.png")]
+        lap = int(self.config.data["recorded"]["lap_scans"])
+        stats = statistics_figure(self.statistics, block_scans=lap)
+        written = [save_figure(stats, out / "stats.png")]
         steps = atlas.views.steps
         # Without a reference pose, the dead-reckoned odometry is all there is to draw.
         odometry = self.reference_info is None
@@ -516,11 +519,30 @@ class ReplayRun(Job):
         written.append(save_figure(fig, out / "replay.png"))
         sizes = {n.id: len(n.views) for n in atlas}
         title = f"ATLAS: {len(atlas)} neighbourhoods, {len(atlas.views)} reference views"
-        written.append(
-            save_figure(atlas_figure(atlas.graph, sizes, title=title), out / "atlas.png")
+        districts = Geography.automatic(atlas, self.config.seed).districts
+        owner = np.asarray(atlas.views.owner)
+        rv_xy = trajectory[steps, :2]
+        positions = {
+            n.id: np.nanmean(rv_xy[owner == n.id], axis=0)
+            for n in atlas
+            if np.isfinite(rv_xy[owner == n.id]).all(axis=1).any()
+        }
+        fig = atlas_figure(
+            atlas.graph,
+            sizes,
+            districts=[d.neighbourhoods for d in districts],
+            positions=positions,
+            trajectory=trajectory,
+            frame="odometry" if odometry else "reference",
+            title=title,
         )
+        written.append(save_figure(fig, out / "atlas.png"))
         last = self.scans[-1]
-        fig = range_figure(last.view, title=f"{self.log.name}: the last scan ({last.where})")
+        fig = range_figure(
+            last.view,
+            code=self.codes[-1],
+            title=f"{self.log.name}: the last scan ({last.where})",
+        )
         written.append(save_figure(fig, out / "range.png"))
         pr = self.closure_log.write_png(out / "pr.png", f"{self.log.name}: loop closures")
         if pr is not None:

@@ -7,6 +7,7 @@ views, never poses, to whatever learns from them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -178,11 +179,16 @@ class Session:
                     bar.set_postfix(laps=driver.laps_done, refresh=False)
         return executed
 
-    def close(self, out_dir: Path) -> list[Path]:
-        """Let every observer write its files into ``out_dir``; return the paths written."""
+    def close(self, out_dir: Path, progress: Callable[[int], object] | None = None) -> list[Path]:
+        """Let every observer write its files into ``out_dir``; return the paths written.
+
+        ``progress`` is called with 1 after each observer (a progress bar's ``update``).
+        """
         written: list[Path] = []
         for observer in self.observers:
             written.extend(observer.close(out_dir))
+            if progress is not None:
+                progress(1)
         return written
 
     def describe_plugins(self) -> dict[str, Any]:

@@ -15,7 +15,7 @@ Only the pose sampling happens here; the memory itself sees codes and commands, 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +56,7 @@ def collect_pairs(
     rng: np.random.Generator,
     *,
     sensor: Sensor | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> list[CommandPair]:
     """``count`` training pairs ``{code before; command; code after}`` in the session's world.
 
@@ -76,6 +77,8 @@ def collect_pairs(
         sensor: the sensor to read the views with (default: the session's own; a learning
             run passes :meth:`Session.make_sensor`'s, so training draws nothing from the
             generators of the flow it learns from).
+        progress: called with the number of pairs made, after each batch (a progress bar's
+            ``update``).
 
     Returns:
         The pairs, in the order drawn.
@@ -83,7 +86,7 @@ def collect_pairs(
     Raises:
         ValueError: ``count`` is negative.
     """
-    return collect_offset_pairs(session, encoder, count, rng, sensor=sensor)
+    return collect_offset_pairs(session, encoder, count, rng, sensor=sensor, progress=progress)
 
 
 def collect_offset_pairs(
@@ -95,6 +98,7 @@ def collect_offset_pairs(
     sideways: float = 0.0,
     heading_deg: float = 0.0,
     sensor: Sensor | None = None,
+    progress: Callable[[int], object] | None = None,
 ) -> list[CommandPair]:
     """Pairs like :func:`collect_pairs`, whose second view is taken off the pose the command
     reached: ``sideways`` world units to its left or right (the side at random, the heading
@@ -113,6 +117,7 @@ def collect_offset_pairs(
         sideways: the sideways offset of the second pose, world units (>= 0).
         heading_deg: the heading offset of the second pose, degrees (>= 0).
         sensor: the sensor to read the views with (default: the session's own).
+        progress: called with the number of pairs made, after each batch.
 
     Raises:
         ValueError: ``count``, ``sideways`` or ``heading_deg`` is negative.
@@ -134,6 +139,8 @@ def collect_offset_pairs(
         after = (sensor or session.sensor).sense_batch(ends)
         for i, command in enumerate(commands):
             pairs.append(CommandPair(encoder.encode(before[i]), command, encoder.encode(after[i])))
+        if progress is not None:
+            progress(len(commands))
     return pairs
 
 

@@ -1,0 +1,130 @@
+"""Checkpoints: a ``learn`` killed at any moment resumes to the run it would have been.
+
+``bench/kill.py`` does this at 20 random moments of a 10-lap run; these tests kill at the
+moments that matter (in training, and between two laps) on a short run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from viewatlas.cli import main
+from viewatlas.core.folders import output_folder
+from viewatlas.learning.model import CHECKPOINT_FILE, MODEL_FILE, load_model
+
+LAPS = ["--laps", "3"]
+FAST = ["--set", "training.pairs=400", "--set", "training.held_out=100", "--quiet"]
+WALL_CLOCK = ("stage_seconds", "steps_per_second")
+
+
+def outcome(folder: Path) -> dict[str, object]:
+    """What a finished run left: its files, model, statistics, and report but for times."""
+    report = json.loads((folder / "report.json").read_text())
+    for key in WALL_CLOCK:
+        report.pop(key)
+    return {
+        "files": sorted(p.name for p in folder.iterdir()),
+        "model": (folder / MODEL_FILE).read_bytes(),
+        "stats": (folder / "stats.csv").read_bytes(),
+        "report": report,
+    }
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    out = tmp_path_factory.mktemp("whole")
+    assert main(["learn", "--out", str(out), *LAPS, *FAST]) == 0
+    return outcome(out)
+
+
+def kill_when(out: Path, ready: Callable[[], bool]) -> None:
+    """Start ``learn`` into ``out`` and SIGKILL it as soon as ``ready()`` holds."""
+    argv = [sys.executable, "-m", "viewatlas.cli", "learn", "--out", str(out), *LAPS, *FAST]
+    run = subprocess.Popen(argv, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not ready():
+            assert run.poll() is None, "the run ended before the moment of the kill"
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(run.pid, signal.SIGKILL)
+    finally:
+        run.wait()
+
+
+def laps_checkpointed(out: Path) -> int:
+    """The laps the checkpoint in ``out`` holds (0 when there is none, or it is the first)."""
+    try:
+        model = load_model(out / CHECKPOINT_FILE)
+    except Exception:  # not written yet
+        return 0
+    return len(model.run["statistics"]["laps"])
+
+
+def test_a_run_killed_between_laps_resumes_to_the_uninterrupted_run(
+    tmp_path: Path, uninterrupted: dict[str, object]
+) -> None:
+    out = tmp_path / "killed"
+    kill_when(out, lambda: laps_checkpointed(out) >= 1)
+    assert (out / CHECKPOINT_FILE).exists() and not (out / MODEL_FILE).exists()
+    assert main(["learn", "--resume", str(out), *LAPS, "--quiet"]) == 0
+    assert outcome(out) == uninterrupted  # no checkpoint.json or temporary left either
+
+
+def test_a_run_killed_in_training_starts_again_with_its_recorded_config(
+    tmp_path: Path, uninterrupted: dict[str, object]
+) -> None:
+    out = tmp_path / "killed"
+    kill_when(out, lambda: (out / "config.toml").exists())
+    assert not (out / CHECKPOINT_FILE).exists()
+    # the training options were given by --set to the killed run only: config.toml keeps them
+    assert main(["learn", "--resume", str(out), *LAPS, "--quiet"]) == 0
+    assert outcome(out) == uninterrupted
+
+
+def test_a_resume_that_fails_leaves_the_model_it_was_given(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["learn", "--out", str(out), "--laps", "1", *FAST]) == 0
+    data = json.loads((out / MODEL_FILE).read_text())
+    data["run"]["steps"] = -5
+    (out / MODEL_FILE).write_text(json.dumps(data))
+    before = (out / MODEL_FILE).read_bytes()
+    result = subprocess.run(
+        [sys.executable, "-m", "viewatlas.cli", "learn", "--resume", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "steps" in result.stderr
+    assert (out / MODEL_FILE).read_bytes() == before
+
+
+def test_a_second_writer_into_the_same_folder_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with output_folder(tmp_path):
+        assert main(["learn", "--out", str(tmp_path), "--laps", "1", *FAST]) == 2
+    message = capsys.readouterr().err.strip()
+    assert "another viewatlas run is writing into" in message
+    assert len(message.splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []  # the refused run wrote nothing
+
+
+def test_the_next_run_removes_what_a_killed_write_left(tmp_path: Path) -> None:
+    stale = [tmp_path / ".model.k3j9x_2a.tmp.json", tmp_path / ".supervisor.0a1b2c3d.tmp.png"]
+    kept = tmp_path / ".notes.tmp"  # not a name atomic writes give
+    for path in [*stale, kept]:
+        path.write_bytes(b"")
+    assert main(["learn", "--out", str(tmp_path), "--laps", "1", *FAST]) == 0
+    assert not any(path.exists() for path in stale)
+    assert kept.exists()
