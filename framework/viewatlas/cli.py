@@ -336,6 +336,13 @@ def _driver_values(args: argparse.Namespace) -> dict[str, object]:
     return values
 
 
+def _figure(value: object) -> str:
+    """A report's figure for a summary line: three decimals (0.027, 1.0), ``n/a`` for none."""
+    if value is None:
+        return "n/a"
+    return str(round(value, 3)) if isinstance(value, float) else str(value)
+
+
 def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.core.config import load_config
     from viewatlas.runs.learn import LearnRun
@@ -360,8 +367,8 @@ def _cmd_learn(args: argparse.Namespace, out: TextIO) -> int:
         out.write(
             f"learnt {report['views']} views in {report['neighbourhoods_active']} neighbourhoods "
             f"over {report['steps']} commands ({report['laps']} laps); loop closures "
-            f"{report['loop_closures']} (precision {report['loop_closure_precision']}), "
-            f"merges {report['merges']} (precision {report['merge_precision']})\n"
+            f"{report['loop_closures']} (precision {_figure(report['loop_closure_precision'])}), "
+            f"merges {report['merges']} (precision {_figure(report['merge_precision'])})\n"
         )
         for path in written:
             out.write(f"wrote {path}\n")
@@ -643,8 +650,8 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         report = run.report()
         skipped = f", {report['skipped']} malformed skipped" if args.skip_bad else ""
         judged = (
-            f"(precision {report['loop_closure_precision']}), revisit recall "
-            f"{report['revisit_recall']} of {report['revisits']} revisits"
+            f"(precision {_figure(report['loop_closure_precision'])}), revisit recall "
+            f"{_figure(report['revisit_recall'])} of {report['revisits']} revisits"
             if report["reference"] is not None
             else "(not judged: no reference poses)"
         )

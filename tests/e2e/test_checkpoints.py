@@ -128,3 +128,12 @@ def test_the_next_run_removes_what_a_killed_write_left(tmp_path: Path) -> None:
     assert main(["learn", "--out", str(tmp_path), "--laps", "1", *FAST]) == 0
     assert not any(path.exists() for path in stale)
     assert kept.exists()
+
+
+def test_the_folder_module_examples_hold() -> None:
+    import doctest
+
+    from viewatlas.core import folders
+
+    result = doctest.testmod(folders)
+    assert result.attempted and not result.failed

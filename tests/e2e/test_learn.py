@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -171,3 +172,15 @@ def test_predict_follows_the_rvs_of_an_earlier_turn_in_place_and_stays_localised
         located[unjudged] = json.loads((out / "report.json").read_text())["localization_accuracy"]
     assert added["predict"] <= 2 < 10 <= added["join"], added
     assert located["predict"] > located["join"] + 0.1, located
+
+
+def test_the_summary_line_rounds_its_figures(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["learn", "--out", str(tmp_path), "--laps", "2", "--set", "observers.use=[]"]
+    argv += ["--set", "training.pairs=400", "--set", "training.held_out=100"]
+    assert main(argv) == 0
+    summary = capsys.readouterr().out.splitlines()[0]
+    assert summary.startswith("learnt ") and "precision" in summary
+    numbers = re.findall(r"\d+\.\d+", summary)
+    assert numbers and all(len(n.split(".")[1]) <= 3 for n in numbers), summary
