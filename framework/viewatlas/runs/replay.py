@@ -340,8 +340,12 @@ class ReplayRun(Job):
         )
         components = build_components(self.config, self.host, self.limits, None)
         self.components = components
-        self.codes = [components.encoder.encode(s.view) for s in self.scans]
-        self._train(self.codes, self.commands, int(recorded["held_out_every"]))
+        encode = components.encoder.encode
+        scans = tqdm(self.scans, unit="scan", desc="encoding", disable=not self.progress)
+        self.codes = [encode(s.view) for s in scans]
+        with tqdm(total=1, unit="fit", desc="training", disable=not self.progress) as bar:
+            self._train(self.codes, self.commands, int(recorded["held_out_every"]))
+            bar.update(1)
         options = LearnerOptions(**self.config.data["learner"])
         self.learner = components.make_learner(options)
         self.truth.connect(self.learner)
