@@ -147,16 +147,39 @@ class Images:
         )
 
     def atlas(self) -> Figure | None:
-        """The neighbourhood graph (``atlas.png``), or ``None`` when nothing was learnt."""
-        from viewatlas.drawing import atlas_figure
+        """The neighbourhood graph (``atlas.png``), or ``None`` when nothing was learnt.
 
-        learner = self._connected().learner
+        Grouped by the districts the model's geography makes of it, and, with a ground
+        truth, drawn a second time where the RVs were read, over the trajectory.
+        """
+        from viewatlas.drawing import atlas_figure
+        from viewatlas.learning.geography import Geography
+
+        session = self._connected()
+        learner = session.learner
         if learner is None or not learner.started:
             return None
         atlas = learner.atlas
         sizes = {n.id: len(n.views) for n in atlas}
+        districts = [
+            r.neighbourhoods for r in Geography.automatic(atlas, session.config.seed).districts
+        ]
+        positions = None
+        if session.truth is not None:
+            rvs, groups = session.truth.rv_poses(learner)
+            positions = {
+                n.id: rvs[groups == n.id, :2].mean(axis=0) for n in atlas if (groups == n.id).any()
+            }
         title = f"ATLAS: {len(atlas)} neighbourhoods, {len(atlas.views)} reference views"
-        return atlas_figure(atlas.graph, sizes, title=title, dpi=self.options.dpi)
+        return atlas_figure(
+            atlas.graph,
+            sizes,
+            districts=districts,
+            positions=positions,
+            trajectory=self.trajectory,
+            title=title,
+            dpi=self.options.dpi,
+        )
 
     def camera_image(self) -> NDArray[np.uint8] | None:
         """The camera's latest RGB image (Fig. 1b), or ``None`` when the sensor keeps none."""
@@ -170,18 +193,23 @@ class Images:
     def range_image(self) -> Figure | None:
         """The latest range image (Fig. 1c), or ``None`` when no view was sensed.
 
-        With a camera sensor, the true ranges at the view's bearings (one ray cast from the
-        view's pose) are drawn under the recovered ones.
+        In a run that learns, the singular points the learner's view encoder finds in the
+        view are marked with their letters. With a camera sensor, the true ranges at the
+        view's bearings (one ray cast from the view's pose) are drawn under the recovered
+        ones.
         """
         from viewatlas.drawing import WALL_COLOUR, range_figure
 
         latest = self.latest
         if latest is None:
             return None
+        learner = self._session.learner if self._session is not None else None
+        code = None if learner is None else learner.encoder.encode(latest.view)
         camera = self.camera_image() is not None
         title = f"range image after {latest.step} commands"
         fig = range_figure(
             latest.view,
+            code=code,
             title=f"{title}, recovered from the camera" if camera else title,
             dpi=self.options.dpi,
         )

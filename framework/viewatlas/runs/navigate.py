@@ -144,12 +144,12 @@ class NavigationRun(Job):
         try:
             components.memory.load_state(self.model.memory)
             options = LearnerOptions(**config.data["learner"])
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ModelError(f"the model's memory or learner options are corrupt: {exc}.") from None
         self.learner = components.make_learner(options)
         try:
             self.learner.load_state(self.model.learner)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ModelError(f"the model's atlas is incomplete or corrupt: {exc}.") from None
         self.gt: GTModel = gt_model(self.model, self.learner.atlas)
         table = dict(navigation or load_config().data["navigation"])
@@ -343,6 +343,10 @@ class NavigationRun(Job):
             self.paths[:drawn],
             self.goal_poses[:drawn],
             [t.success for t in self.results[:drawn]],
+            labels=[
+                f"{t.cause} in {t.steps} steps" if t.success else f"failed, {t.cause}"
+                for t in self.results[:drawn]
+            ],
             title=(
                 f"{self.world.name}: {drawn} of {len(self.results)} trials, success rate {rate:.2f}"
             ),

@@ -83,8 +83,8 @@ def test_supervisor_figure_shows_robot_obstacles_and_beams(
     path = save_figure(fig, tmp_path / "sub" / "supervisor.png")
     assert path == tmp_path / "sub" / "supervisor.png"
     image = read_png(path)
-    assert image.shape == (600, 600, 3)
-    # The dark triangle sits at the robot's position, just behind its tip.
+    assert image.shape == (680, 600, 3)  # the map, and the legend below it
+    # The dark marker sits at the robot's position, just behind its tip.
     tip = 0.5 * max(2 * paper_world.robot.radius, 0.03 * paper_world.size)
     row, col = pixel_of(
         fig,
@@ -165,7 +165,7 @@ def test_observer_writes_both_pngs_after_a_few_steps(
     written = session.close(tmp_path)
     assert written == [tmp_path / "supervisor.png", tmp_path / "range.png"]
     supervisor = read_png(written[0])
-    assert supervisor.shape == (720, 720, 3)  # 6 inches at the default 120 dpi
+    assert supervisor.shape == (816, 720, 3)  # 6 by 6.8 inches at the default 120 dpi
     fig = observer.supervisor()
     pose = session.pose
     tip = 0.5 * max(2 * paper_world.robot.radius, 0.03 * paper_world.size)
@@ -187,7 +187,7 @@ def test_observer_without_a_view_writes_only_the_supervisor(
     session.simulator.apply(Command.from_degrees(1.0, 0.1))
     written = session.close(tmp_path)
     assert written == [tmp_path / "supervisor.png"]
-    assert read_png(written[0]).shape == (300, 300, 3)
+    assert read_png(written[0]).shape == (340, 300, 3)
     assert not (tmp_path / "range.png").exists()
 
 
@@ -230,5 +230,5 @@ def test_a_large_atlas_is_drawn_by_its_largest_neighbourhoods(tmp_path: Path) ->
     graph.add_edges_from((i, i + 1) for i in range(ATLAS_DRAWN + 200))
     sizes = {n: 1 + n % 7 for n in graph.nodes}
     fig = atlas_figure(graph, sizes, title="big")
-    assert f"the {ATLAS_DRAWN} largest of {ATLAS_DRAWN + 201}" in fig.axes[0].get_title()
+    assert f"the {ATLAS_DRAWN} largest of {ATLAS_DRAWN + 201}" in fig.get_suptitle()
     assert save_figure(fig, tmp_path / "atlas.png").stat().st_size > 10_000
