@@ -25,7 +25,7 @@ from viewatlas.core import hookspecs
 from viewatlas.core.config import build_options
 from viewatlas.core.errors import PluginError, UserError
 from viewatlas.core.registry import Implementation, Provenance, Registry
-from viewatlas.core.slots import SLOT_SPECS, SLOTS
+from viewatlas.core.slots import SLOT_SPECS, SLOTS, SPECS
 
 PROTOCOLS: dict[str, type] = {spec.name: spec.protocol() for spec in SLOT_SPECS}
 """The Protocol every component of a slot must satisfy (from
@@ -198,7 +198,19 @@ class PluginHost:
                 f"{type(exc).__name__}: {exc}"
             ) from None
         check_contract(slot, name, component)
-        return component
+        return guarded(slot, f"{where} (plugin {impl.provenance.plugin!r})", component)
+
+
+def guarded(slot: str, where: str, component: object) -> Any:
+    """``component`` wrapped in its slot's guard, which checks what it returns at run time
+    (:mod:`viewatlas.core.boundary`, :mod:`viewatlas.world.boundary`); ``where`` names it in
+    messages.
+
+    Raises:
+        ContractError: a value the guard reads once (a sensor's ``info``) breaks the contract.
+    """
+    guard = SPECS[slot].guard()
+    return component if guard is None else guard(component, where)
 
 
 def check_contract(slot: str, name: str, component: object) -> None:
@@ -295,4 +307,4 @@ def _first_line(exc: BaseException) -> str:
     return str(exc).strip().split("\n")[0].rstrip(".") + "."
 
 
-__all__ = ["PROTOCOLS", "LoadedPlugin", "PluginHost", "check_contract"]
+__all__ = ["PROTOCOLS", "LoadedPlugin", "PluginHost", "check_contract", "guarded"]

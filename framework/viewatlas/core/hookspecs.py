@@ -16,7 +16,9 @@ Every factory is called as ``factory(options, context)``: ``options`` is an inst
 options dataclass given to :meth:`~viewatlas.core.registry.Registry.add`, filled from the
 configuration, and ``context`` is the slot's context (the world and the seeded random generator
 for a sensor; see :mod:`viewatlas.world.protocols` and :mod:`viewatlas.core.contracts`). What the
-factory returns must satisfy the slot's Protocol; the host checks it before a run starts.
+factory returns must satisfy the slot's Protocol; the host checks its members before a run starts,
+and the type, shape and dtype of every value it returns during the run
+(:mod:`viewatlas.core.boundary`).
 
 Hook implementations must not give their arguments defaults: pluggy silently calls such
 implementations without those arguments. The conformance kit (:mod:`viewatlas.testing`) rejects

@@ -31,6 +31,8 @@ class SlotSpec:
         capabilities: the capabilities the conformance kit reads for this slot.
         checks: the module defining the slot's conformance checks.
         summary: one line on what the slot does in a step.
+        guard_ref: ``"module:attribute"`` of the guard class the host wraps every component in,
+            checking what it returns at run time (:mod:`viewatlas.core.boundary`).
     """
 
     name: str
@@ -40,6 +42,7 @@ class SlotSpec:
     capabilities: frozenset[str]
     checks: str
     summary: str
+    guard_ref: str = ""
 
     @property
     def hook(self) -> str:
@@ -54,6 +57,10 @@ class SlotSpec:
         """The type of the context a factory of this slot gets (imported on first use)."""
         return _resolve(self.context_ref)
 
+    def guard(self) -> type | None:
+        """The guard class of this slot's components, or ``None`` (imported on first use)."""
+        return _resolve(self.guard_ref) if self.guard_ref else None
+
 
 def _resolve(ref: str) -> type:
     module, _, attribute = ref.partition(":")
@@ -64,6 +71,8 @@ def _resolve(ref: str) -> type:
 _CORE = "viewatlas.core.contracts"
 _WORLD = "viewatlas.world.protocols"
 _KIT = "viewatlas.testing"
+_GUARD = "viewatlas.core.boundary"
+_WORLD_GUARD = "viewatlas.world.boundary"
 
 SLOT_SPECS: tuple[SlotSpec, ...] = (
     SlotSpec(
@@ -74,6 +83,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"pose", "batch", "deterministic"}),
         checks=f"{_KIT}.sensor_checks",
         summary="reads a view at a pose",
+        guard_ref=f"{_WORLD_GUARD}:GuardedSensor",
     ),
     SlotSpec(
         "view_encoder",
@@ -83,6 +93,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"deterministic"}),
         checks=f"{_KIT}.encoder_checks",
         summary="turns a view into a code",
+        guard_ref=f"{_GUARD}:GuardedEncoder",
     ),
     SlotSpec(
         "heavy_change",
@@ -92,6 +103,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"symmetric"}),
         checks=f"{_KIT}.heavy_change_checks",
         summary="decides whether two codes differ by a heavy change (THC)",
+        guard_ref=f"{_GUARD}:GuardedHeavyChange",
     ),
     SlotSpec(
         "inverse_memory",
@@ -101,6 +113,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"deterministic"}),
         checks=f"{_KIT}.memory_checks",
         summary="learns command from change of view and tests reachability (TR)",
+        guard_ref=f"{_GUARD}:GuardedMemory",
     ),
     SlotSpec(
         "loop_filters",
@@ -110,6 +123,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"needs-compass", "heading-filter", "needs-oracle"}),
         checks=f"{_KIT}.filter_checks",
         summary="narrows the candidates of a loop closure",
+        guard_ref=f"{_GUARD}:GuardedFilter",
     ),
     SlotSpec(
         "observers",
@@ -119,6 +133,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"images"}),
         checks=f"{_KIT}.observer_checks",
         summary="follows a run's signals and writes files when it closes",
+        guard_ref=f"{_WORLD_GUARD}:GuardedObserver",
     ),
     SlotSpec(
         "replay",
@@ -128,6 +143,7 @@ SLOT_SPECS: tuple[SlotSpec, ...] = (
         capabilities=frozenset({"sample"}),
         checks=f"{_KIT}.replay_checks",
         summary="reads a recorded laser log as scans",
+        guard_ref=f"{_WORLD_GUARD}:GuardedReplay",
     ),
 )
 """Every component slot, in the order of a step's data flow."""
