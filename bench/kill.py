@@ -1,8 +1,10 @@
 """Kill ``viewatlas learn`` at random moments, resume it, and compare with an uninterrupted run.
 
 For each of ``--kills`` moments drawn (with ``--seed``) uniformly over the length of an
-uninterrupted run, a run of the same command starts in a folder of its own and gets SIGKILL at
-that moment; then ``viewatlas learn --resume FOLDER`` finishes it (with the same ``--laps``).
+uninterrupted run (with ``--after-training``, over its part after training: learning,
+writing, the frozen lap and the images), a run of the same command starts in a folder of
+its own and gets SIGKILL at that moment; then ``viewatlas learn --resume FOLDER`` finishes it
+(with the same ``--laps``).
 The resumed run must end as the uninterrupted one did:
 
 - ``model.json`` and ``stats.csv`` byte for byte;
@@ -18,8 +20,8 @@ one sentence) while the first ends normally.
 
 Usage::
 
-    .venv/bin/python bench/kill.py [--kills 20] [--laps 10] [--seed 1] [--json]
-        [--set KEY=VALUE ...] [--keep DIR]
+    .venv/bin/python bench/kill.py [--kills 20] [--laps 10] [--seed 1] [--after-training]
+        [--json] [--set KEY=VALUE ...] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+CHECKPOINT = "checkpoint.json"
 WALL_CLOCK = ("stage_seconds", "steps_per_second")
 """The report's figures that measure time, and so differ between any two runs."""
 
@@ -66,9 +69,23 @@ def differences(got: dict[str, Any], want: dict[str, Any]) -> list[str]:
     return [key for key in want if got[key] != want[key]]
 
 
-def killed_and_resumed(folder: Path, moment: float, laps: int, sets: list[str]) -> dict[str, Any]:
-    """Start a run into ``folder``, SIGKILL it after ``moment`` seconds, resume it."""
+def trained(folder: Path, run: subprocess.Popen[str]) -> float:
+    """Wait until the run into ``folder`` has ended training (its first checkpoint is there)
+    or has ended; return the time that took."""
+    started = time.perf_counter()
+    while not (folder / CHECKPOINT).exists() and run.poll() is None:
+        time.sleep(0.01)
+    return time.perf_counter() - started
+
+
+def killed_and_resumed(
+    folder: Path, moment: float, laps: int, sets: list[str], *, after_training: bool
+) -> dict[str, Any]:
+    """Start a run into ``folder``, SIGKILL it ``moment`` seconds after its start (or after
+    its training ended), resume it."""
     run = subprocess.Popen(learn(folder, laps, sets), stderr=subprocess.PIPE, text=True)
+    if after_training:
+        trained(folder, run)
     try:
         run.wait(timeout=moment)
         killed = False  # it ended before the moment came
@@ -119,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1, help="draws the kill moments")
     parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--keep", type=Path, help="work in DIR and keep it (default: a tmp dir)")
+    parser.add_argument(
+        "--after-training",
+        action="store_true",
+        help="draw the moments over the run after its training (learning, writing, images)",
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     work = args.keep or Path(tempfile.mkdtemp(prefix="viewatlas-kill-"))
@@ -127,16 +149,22 @@ def main(argv: list[str] | None = None) -> int:
         reference = work / "uninterrupted"
         shutil.rmtree(reference, ignore_errors=True)
         started = time.perf_counter()
-        subprocess.run(learn(reference, args.laps, args.sets), check=True)
+        run = subprocess.Popen(learn(reference, args.laps, args.sets), text=True)
+        training = trained(reference, run)
+        if run.wait():
+            raise SystemExit(f"the uninterrupted run failed with status {run.returncode}")
         length = time.perf_counter() - started
         want = outcome(reference)
         rng = random.Random(args.seed)
-        moments = sorted(rng.uniform(0.3, length) for _ in range(args.kills))
+        low, high = (0.0, length - training) if args.after_training else (0.3, length)
+        moments = sorted(rng.uniform(low, high) for _ in range(args.kills))
         kills = []
         for number, moment in enumerate(moments):
             folder = work / f"kill-{number:02d}"
             shutil.rmtree(folder, ignore_errors=True)
-            kill = killed_and_resumed(folder, moment, args.laps, args.sets)
+            kill = killed_and_resumed(
+                folder, moment, args.laps, args.sets, after_training=args.after_training
+            )
             kill["differs"] = (
                 differences(outcome(folder), want) if kill["resume_status"] == 0 else ["run"]
             )
@@ -157,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         "laps": args.laps,
         "sets": args.sets,
         "uninterrupted_seconds": round(length, 2),
+        "training_seconds": round(training, 2),
+        "moments_after_training": args.after_training,
         "kills": len(kills),
         "killed_before_the_end": sum(k["killed"] for k in kills),
         "killed_before_any_file": sum(not k["resumed"] for k in kills),
