@@ -70,6 +70,14 @@ def make_session(world: World, host: PluginHost, *overrides: str) -> Session:
     return Session(load_config(overrides=list(overrides)), host, world)
 
 
+def images_of(session: Session) -> Images:
+    """The session's images observer, out of the guard the host wraps it in."""
+    (guarded,) = session.observers
+    observer = getattr(guarded, "component", guarded)
+    assert isinstance(observer, Images)
+    return observer
+
+
 # -- drawing ---------------------------------------------------------------------------------
 
 
@@ -151,8 +159,7 @@ def test_observer_writes_both_pngs_after_a_few_steps(
     paper_world: World, host: PluginHost, tmp_path: Path
 ) -> None:
     session = make_session(paper_world, host)
-    (observer,) = session.observers
-    assert isinstance(observer, Images)
+    observer = images_of(session)
     start = session.pose
     for _ in range(6):
         session.step(Command.from_degrees(3.0, 2.0))
@@ -193,8 +200,7 @@ def test_observer_without_a_view_writes_only_the_supervisor(
 
 def test_the_supervisor_view_draws_the_route_driven(paper_world: World, host: PluginHost) -> None:
     def legend(*overrides: str) -> list[str]:
-        (observer,) = make_session(paper_world, host, *overrides).observers
-        assert isinstance(observer, Images)
+        observer = images_of(make_session(paper_world, host, *overrides))
         labels = observer.supervisor().axes[0].get_legend_handles_labels()[1]
         return [label for label in labels if label.startswith("route")]
 
@@ -209,8 +215,7 @@ def test_observer_options_switch_beams_and_trajectory_off(
     bare = Images(ImagesOptions(beams=False, trajectory=False), session)
     bare.connect(session)
     session.step(Command.from_degrees(0.0, 0.2))
-    full = session.observers[0]
-    assert isinstance(full, Images)
+    full = images_of(session)
     assert len(full.supervisor().axes[0].lines) > len(bare.supervisor().axes[0].lines)
     assert len(full.supervisor().axes[0].collections) > 0
     assert len(bare.supervisor().axes[0].collections) == 0
