@@ -53,8 +53,9 @@ from numpy.typing import NDArray
 from viewatlas.core.contracts import View, ViewBatch
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.limits import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE
 from viewatlas.core.registry import Registry
-from viewatlas.core.validation import finite, integer, rule, validate_options
+from viewatlas.core.validation import at_most, finite, integer, rule, validate_options
 from viewatlas.world.camera import (
     FLOOR_COLOUR,
     SKY_COLOUR,
@@ -116,14 +117,14 @@ class CameraCVOptions:
         max_range: the largest range reported; ``0`` means the world's diagonal.
     """
 
-    width: Annotated[int, integer(2)] = 320
-    height: Annotated[int, integer(2)] = 240
+    width: Annotated[int, at_most(MAX_IMAGE_SIDE), integer(2)] = 320
+    height: Annotated[int, at_most(MAX_IMAGE_SIDE), integer(2)] = 240
     hfov_deg: Annotated[float, _HFOV] = 160.0
     vfov_deg: Annotated[float, _VFOV] = 120.0
     camera_height: Annotated[float, _CAMERA_HEIGHT] = 0.0
     beams: Annotated[int, _BEAMS] = 181
     pixel_noise: Annotated[float, _PIXEL_NOISE] = 0.0
-    supersample: Annotated[int, integer(1)] = 1
+    supersample: Annotated[int, at_most(16), integer(1)] = 1
     wall_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = WALL_COLOUR
     floor_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = FLOOR_COLOUR
     sky_colour: Annotated[tuple[int, int, int] | list[int], _COLOUR] = SKY_COLOUR
@@ -349,6 +350,13 @@ def _validate(
     rules its fields declare, then the relations between options and the world); return the
     wall, floor and sky colours as tuples."""
     validate_options(options, _WHERE)
+    rendered = options.width * options.height * options.supersample**2
+    if rendered > MAX_IMAGE_PIXELS:
+        raise ConfigError(
+            f"{_WHERE}: options width x height x supersample^2 ({options.width} x "
+            f"{options.height} x {options.supersample}^2 = {rendered}) must be at most "
+            f"{MAX_IMAGE_PIXELS} rendered pixels."
+        )
     if camera_height >= wall_height:
         raise ConfigError(
             f"{_WHERE}: option 'camera_height' ({camera_height:g}) must be below the wall "

@@ -49,11 +49,13 @@ from viewatlas.core.contracts import View
 from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.limits import MAX_BEAMS
 from viewatlas.core.registry import Registry
 from viewatlas.core.validation import PositiveOption, rule, validate_options
 from viewatlas.world.log_checks import (
     BEAM_PAIRS,
     BeamEvidence,
+    bearings_problem,
     layout_spacing,
     motion_pairs,
     round_candidate,
@@ -438,6 +440,8 @@ class CarmenLog:
 
     def _flaser(self, fields: list[str]) -> _Parsed:
         n = _count(fields, 1, "FLASER")
+        if not 1 <= n <= MAX_BEAMS:
+            raise _Malformed(f"FLASER has {n} readings; a scan has 1 to {MAX_BEAMS}")
         readings = _numbers(fields, 2, n, "FLASER readings")
         rest = 2 + n
         reference = _triple(fields, rest, "FLASER x y theta")
@@ -467,6 +471,9 @@ class CarmenLog:
             raise _Malformed(f"ROBOTLASER1 angular_res must be > 0, not {resolution:g}")
         max_range = min(self.options.max_range, own_max) if own_max > 0 else self.options.max_range
         bearings = start + np.arange(n, dtype=np.float64) * resolution
+        problem = bearings_problem(bearings)
+        if problem is not None:
+            raise _Malformed(f"ROBOTLASER1 {problem}")
         return no_returns(readings, max_range), bearings, max_range, Pose(*robot), robot, stamp
 
 
@@ -482,7 +489,7 @@ def _number(fields: list[str], at: int, what: str) -> float:
 
 def _count(fields: list[str], at: int, what: str) -> int:
     value = _number(fields, at, f"{what} count")
-    if value != int(value) or value < 0:
+    if not math.isfinite(value) or value != int(value) or value < 0:
         raise _Malformed(f"{what} count is {fields[at]!r}, not a non-negative integer")
     if at + 1 + int(value) > len(fields):
         raise _Malformed(

@@ -45,8 +45,9 @@ from numpy.typing import NDArray
 from viewatlas.core.contracts import View, ViewBatch
 from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.limits import MAX_BEAMS
 from viewatlas.core.registry import Registry
-from viewatlas.core.validation import finite, integer, rule, validate_options
+from viewatlas.core.validation import at_most, finite, integer, rule, validate_options
 from viewatlas.world.pose import Pose, pose_rows
 from viewatlas.world.protocols import SensorContext, SensorInfo
 
@@ -86,7 +87,7 @@ class Range1DOptions:
             world's size.
     """
 
-    beams: Annotated[int, integer(2)] = 181
+    beams: Annotated[int, at_most(MAX_BEAMS), integer(2)] = 181
     fov_deg: Annotated[float, _FOV] = 180.0
     max_range: Annotated[float, _MAX_RANGE] = 0.0
     noise_std: Annotated[float, _NOISE] = 0.0

@@ -50,8 +50,10 @@ from viewatlas.core.contracts import View
 from viewatlas.core.errors import LogError
 from viewatlas.core.geometry import between
 from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.limits import MAX_BEAMS
 from viewatlas.core.registry import Registry
 from viewatlas.core.validation import FINITE, rule, validate_options
+from viewatlas.world.log_checks import bearings_problem
 from viewatlas.world.pose import Pose
 from viewatlas.world.protocols import ReplayContext, Scan
 from viewatlas_plugins.carmen import no_returns, sample_drive
@@ -294,9 +296,11 @@ class RosBag:
 
     def _laser(self, message: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """The no-return-cleaned ranges, increasing bearings and max range of a LaserScan."""
+        if not 1 <= len(message.ranges) <= MAX_BEAMS:
+            raise _Malformed(
+                f"the scan has {len(message.ranges)} readings; a scan has 1 to {MAX_BEAMS}"
+            )
         readings = np.asarray(message.ranges, dtype=np.float64).reshape(-1)
-        if readings.size == 0:
-            raise _Malformed("the scan has no readings")
         angle_min = float(message.angle_min)
         increment = float(message.angle_increment)
         if not math.isfinite(angle_min):
@@ -306,6 +310,9 @@ class RosBag:
         bearings = angle_min + np.arange(readings.size, dtype=np.float64) * increment
         if increment < 0.0:
             readings, bearings = readings[::-1].copy(), bearings[::-1].copy()
+        problem = bearings_problem(bearings)
+        if problem is not None:
+            raise _Malformed(problem)
         own_max = float(message.range_max)
         max_range = self.options.max_range
         if math.isfinite(own_max) and own_max > 0.0:

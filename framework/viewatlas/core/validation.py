@@ -305,6 +305,13 @@ def integer(low: int, high: int | None = None) -> BeforeValidator:
     )
 
 
+def at_most(high: float) -> BeforeValidator:
+    """The rule of a count or size option ``<= high`` (a limit of
+    :mod:`viewatlas.core.limits`); name it before the rule of its type and lower bound, which
+    runs first: ``Annotated[int, at_most(MAX_BEAMS), integer(2)]``."""
+    return rule(f"at most {high:g}", lambda v: v <= high)
+
+
 @functools.cache
 def _adapters(options_type: type) -> dict[str, TypeAdapter[Any]]:
     """A validator for each field that declares rules (an ``Annotated`` type); none when the
@@ -362,6 +369,7 @@ __all__ = [
     "PositiveOption",
     "Share",
     "Table",
+    "at_most",
     "finite",
     "first_problem",
     "first_rule_broken",

@@ -356,7 +356,8 @@ class Atlas:
         """The atlas :meth:`to_dict` described.
 
         Raises:
-            KeyError, TypeError, ValueError: the data is not such a description.
+            KeyError, TypeError, ValueError, IndexError: the data is not such a description,
+                or its references do not hold (:func:`_check_references`).
         """
         atlas = cls()
         owner: dict[int, int] = {}
@@ -384,7 +385,43 @@ class Atlas:
             trail = tuple((float(t), float(m)) for t, m in rest[0]) if rest else ()
             atlas.view_graph.add_edge(int(u), int(v), weight=int(w), commands=trail)
         atlas._next_id = int(data["next_neighbourhood"])
+        _check_references(atlas)
         return atlas
+
+
+def _check_references(atlas: Atlas) -> None:
+    """The references of a restored atlas, each in linear time: every RV belongs to one
+    neighbourhood and was read at a step >= 0, every link joins existing neighbourhoods and
+    RVs, the view graph's nodes are RVs, and new neighbourhood ids come after the existing.
+
+    Raises:
+        ValueError: naming the first reference that does not hold.
+    """
+    count = len(atlas.views)
+    seen: set[int] = set()
+    for nid, n in atlas.neighbourhoods.items():
+        if not n.views:
+            raise ValueError(f"neighbourhood {nid} has no RV")
+        for vid in n.views:
+            if not 0 <= vid < count or vid in seen:
+                raise ValueError(f"neighbourhood {nid} lists RV {vid}, which is not its own")
+            seen.add(vid)
+        for link in n.exits | n.entrances:
+            other = atlas.neighbourhoods.get(link.neighbourhood)
+            if other is None or link.view not in other.views:
+                raise ValueError(f"neighbourhood {nid} links to a missing RV {link}")
+    if len(seen) != count:
+        raise ValueError(f"{count - len(seen)} RVs belong to no neighbourhood")
+    steps = atlas.views.steps
+    if count and int(steps.min()) < 0:
+        raise ValueError(f"an RV was read at step {int(steps.min())}")
+    for source, target in atlas.graph.edges:
+        if source not in atlas.neighbourhoods or target not in atlas.neighbourhoods:
+            raise ValueError(f"the link {source}->{target} joins a missing neighbourhood")
+    if any(not 0 <= int(v) < count for v in atlas.view_graph.nodes):
+        raise ValueError("the view graph holds an RV that VIEWS does not")
+    if atlas.neighbourhoods and atlas._next_id <= max(atlas.neighbourhoods):
+        raise ValueError(f"next_neighbourhood {atlas._next_id} is an existing id or below")
 
 
 def _rewrite(link: Link, removed: int, kept: int) -> Link:

@@ -446,17 +446,22 @@ def gt_model(model: Model, atlas: Atlas | None = None, weight: str = "commands")
     if atlas is None:
         try:
             atlas = Atlas.from_dict(model.learner["atlas"])
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ModelError(f"the model's atlas is incomplete or corrupt: {exc}.") from None
-    seed = int(model.config.get("seed", 0))
+    seed = model.config.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ModelError(f"the model's config.seed is {seed!r}, not an integer.")
     saved = model.extra.get(GEOGRAPHY_KEY)
     geography = None
     if saved is not None:
         try:
             geography = Geography.from_dict(saved)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise ModelError(f"the model's regions are corrupt: {exc}.") from None
-    return GTModel(atlas, geography, seed, weight)
+    try:
+        return GTModel(atlas, geography, seed, weight)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ModelError(f"the model's atlas or regions are inconsistent: {exc}.") from None
 
 
 def with_geography(model: Model, gt: GTModel) -> Model:

@@ -91,6 +91,12 @@ def rv_poses(model: Model, atlas: Atlas, world: World | None = None) -> NDArray[
     world = world or model_world(model)
     steps = atlas.views.steps
     last = int(steps.max()) if len(steps) else 0
+    driven = model.run.get("steps")
+    if not isinstance(driven, int) or isinstance(driven, bool) or not 0 <= last <= driven:
+        raise ModelError(
+            f"the model's RVs were read up to step {last}, but its run drove {driven!r} "
+            "steps: the model is corrupt."
+        )
     poses = replay_poses(model_config(model), world, last)
     return poses[steps]
 

@@ -36,7 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from viewatlas.core.geometry import compose
+from viewatlas.core.limits import MAX_BEAMS
 from viewatlas.world.protocols import Scan
+
+TURN = 2.0 * math.pi
 
 ODOMETRY_ZERO_SHARE = 0.5
 """``odometry-zero`` is raised when more than this share of the increments are exactly zero.
@@ -563,6 +566,34 @@ def _beam_convention(evidence: BeamEvidence | None) -> list[LogWarning]:
         read = f"read as {picked}"
     message = f"{head}; {why}: {read}; set {evidence.option} to choose."
     return [LogWarning("beam-convention", message)]
+
+
+MIN_BEARING_STEP = 1e-7
+"""The least angle (radians) between neighbouring bearings of a scan; a lidar of
+:data:`~viewatlas.core.limits.MAX_BEAMS` beams over a whole turn has 6e-5."""
+
+
+def bearings_problem(bearings: NDArray[np.float64]) -> str | None:
+    """What is wrong with the bearings of one scan of a log, or ``None``: checked by the
+    readers before a view is made of it.
+
+    A scan has 1 to :data:`~viewatlas.core.limits.MAX_BEAMS` beams; its bearings are finite,
+    within two turns of zero, at least :data:`MIN_BEARING_STEP` apart and increasing, and span
+    at most one turn.
+    """
+    count = len(bearings)
+    if not 1 <= count <= MAX_BEAMS:
+        return f"the scan has {count} beams; a scan has 1 to {MAX_BEAMS}"
+    if not np.all(np.isfinite(bearings)):
+        return "its bearings are not all finite numbers"
+    if float(np.max(np.abs(bearings))) > 2.0 * TURN:
+        return "its bearings go beyond two turns (12.57 rad) from zero"
+    steps = np.diff(bearings)
+    if steps.size and float(steps.min()) < MIN_BEARING_STEP:
+        return f"its bearings are not increasing at least {MIN_BEARING_STEP:g} rad a beam"
+    if float(bearings[-1] - bearings[0]) > TURN * (1.0 + 1e-9):
+        return "its bearings span more than one turn"
+    return None
 
 
 def inspect_scans(
