@@ -855,7 +855,7 @@ class Pool:
         self.peak = 0
 
     def _start(self) -> Connection:
-        context = multiprocessing.get_context("fork")
+        context = multiprocessing.get_context("spawn")
         parent, child = context.Pipe()
         self.process = context.Process(target=_worker, args=(child, str(self.scratch)))
         self.process.start()

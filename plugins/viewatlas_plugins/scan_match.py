@@ -63,6 +63,7 @@ from viewatlas.core.contracts import (
     ComponentContext,
     Reachability,
 )
+from viewatlas.core.errors import ConfigError
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
 from viewatlas.core.validation import (
@@ -177,7 +178,7 @@ class ScanMatch:
         executed command.
 
         Raises:
-            ValueError: no pair has outlines to align (the encoder keeps none: set
+            ConfigError: no pair has outlines to align (the encoder keeps none: set
                 ``view_encoder.outline_points``).
         """
         saved = self.inlier_distance
@@ -195,7 +196,7 @@ class ScanMatch:
                 residuals.append(fit.rms)
         if not residuals:
             self.inlier_distance = saved
-            raise ValueError(
+            raise ConfigError(
                 "scan-match found no pair of views with outlines to learn from; set "
                 "view_encoder.outline_points (for example 64)."
             )

@@ -51,7 +51,7 @@ def test_training_learns_a_tolerance_that_grows_with_range_noise() -> None:
 def test_training_without_outlines_says_what_to_set() -> None:
     bare = code(None)
     m = memory()
-    with pytest.raises(ValueError, match="outline_points"):
+    with pytest.raises(ConfigError, match="outline_points"):
         m.train([CommandPair(bare, ZERO_COMMAND, bare)])
     assert not m.trained
 
