@@ -47,6 +47,7 @@ from typing import Annotated
 
 import cv2
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import (
@@ -83,10 +84,8 @@ COLUMNS = 7
 """The number of descriptor columns."""
 
 _WHERE = "view_encoder 'singular-points'"
-_STEP_CHARS = np.array([STEP_DOWN, STEP_UP])
-_ANGLE_CHARS = np.array([ANGLE_OUTWARD, ANGLE_TOWARD])
-_MAX_SPLIT_LEVELS = 64
 _MAX_MERGE_ROUNDS = 8
+_NO_POINTS = np.empty((0, 2), dtype=np.float32)
 _REFINE = 0.25
 """Runs whose range varies more than ``1 / _REFINE`` times are split beam by beam."""
 
@@ -171,7 +170,21 @@ class SingularPoints:
         _validate(options)
         self.options = options
         self.context = context
-        self._cos_turn_min = math.cos(math.radians(options.angle_min_deg))
+        self._params = np.array(
+            [
+                options.step_abs,
+                options.step_rel,
+                options.step_spacing,
+                options.graze_tol_abs,
+                options.graze_tol_rel,
+                options.split_tol_abs,
+                options.split_tol_rel,
+                math.cos(math.radians(options.angle_min_deg)),
+                options.min_face_beams,
+                options.short_face_gain,
+            ],
+            dtype=np.float64,
+        )
         self._source: NDArray[np.float64] | None = None
         self._beams = _Beams(np.zeros(2))
 
@@ -207,6 +220,9 @@ class SingularPoints:
         Returns:
             The code: symbols from {U, D, T, O} and float32 descriptors of :data:`COLUMNS`
             columns, with the view's field of view, max range and compass reading.
+
+        Raises:
+            ValueError: the view's ranges and bearings differ in shape.
         """
         o = self.options
         bearings = np.asarray(view.bearings, dtype=np.float64)
@@ -219,363 +235,31 @@ class SingularPoints:
         if n < 4:
             return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass, empty)
         beams = self._beams_of(bearings)
-        raw = np.asarray(view.ranges, dtype=np.float64)
-        ret = raw < max_range  # inf and NaN compare False: no-returns
-        if not ret.any():
+        # A fresh writeable float64 copy: the kernel is compiled for that one array type.
+        raw = np.array(view.ranges, dtype=np.float64)
+        if raw.shape != bearings.shape:
+            raise ValueError(
+                f"{_WHERE}: a view of {bearings.shape} bearings has ranges of shape {raw.shape}"
+            )
+        points, state = _encode_runs(raw, max_range, beams.cos, beams.sin, beams.gap, self._params)
+        first, last, eps_run = state[8], state[9], state[10]
+        if not state[0].size:  # no beam has a return
             return _code("", np.empty((0, COLUMNS)), fov, max_range, view.compass, empty)
-        r = np.where(ret, raw, max_range)
-        x = r * beams.cos
-        y = r * beams.sin
-        outline = self._outline(x, y, ret)
-
-        # -- steps between neighbouring beams ---------------------------------------------
-        r0 = r[:-1]
-        r1 = r[1:]
-        both = ret[:-1] & ret[1:]
-        near = np.minimum(r0, r1)
-        threshold = np.maximum(o.step_abs, o.step_rel * near) + o.step_spacing * near * beams.gap
-        jump = both & (np.abs(r1 - r0) > threshold)
-        if jump.any():
-            jump &= ~self._grazing(r, x, y, ret)
-        step = jump | (ret[:-1] != ret[1:])
-        # No step at the field of view's edges: a step needs two beams on each side.
-        step[0] = step[-1] = False
-        left = step.nonzero()[0]
-        right = left + 1
-        lone = step[:-1] & step[1:]
-        if lone.any():
-            left, right = self._merge_lone_beams(left, right, lone, r, ret, beams.gap)
-
-        # -- runs of returns without a step, and their polygon faces ---------------------------
-        inside = both & ~step  # pairs (i, i + 1) inside one run
-        starts = np.ones(n, dtype=bool)
-        starts[1:] = ~inside
-        starts &= ret
-        ends = np.ones(n, dtype=bool)
-        ends[:-1] = ~inside
-        ends &= ret
-        tol = o.split_tol_abs + o.split_tol_rel * r
-        breaks = self._split_runs(starts.nonzero()[0], ends.nonzero()[0], x, y, r, ret, tol, beams)
-        faces = self._faces(breaks, starts, ends, x, y, tol)
-
-        # -- assemble the symbols in scan order ----------------------------------------------
-        k = left.size
-        m = faces.vertices.size
-        rows = np.empty((k + m, COLUMNS))
-        chars = np.empty(k + m, dtype="<U1")
-        if k:
-            rl = r[left]
-            rr = r[right]
-            step_near = np.minimum(rl, rr)
-            rows[:k, BEARING] = 0.5 * (bearings[left] + bearings[right])
-            rows[:k, RANGE] = step_near
-            rows[:k, NEAR] = step_near
-            rows[:k, FAR] = np.maximum(rl, rr)
-            rows[:k, VERTEX_ANGLE] = 0.0
-            rows[:k, LEFT_LEN] = faces.ending[left]
-            rows[:k, RIGHT_LEN] = faces.starting[right]
-            chars[:k] = _STEP_CHARS[(rr > rl).view(np.int8)]
-        if m:
-            v = faces.vertices
-            vb = np.arctan2(faces.vy, faces.vx)
-            # The corner lies within half a beam of the beam that split the faces.
-            np.clip(vb, beams.low[v], beams.high[v], out=vb)
-            vr = np.sqrt(faces.vx * faces.vx + faces.vy * faces.vy)
-            rows[k:, BEARING] = vb
-            rows[k:, RANGE] = vr
-            rows[k:, NEAR] = vr
-            rows[k:, FAR] = vr
-            rows[k:, VERTEX_ANGLE] = math.pi - np.abs(faces.turn)
-            rows[k:, LEFT_LEN] = faces.ending[v]
-            rows[k:, RIGHT_LEN] = faces.starting[v]
-            chars[k:] = _ANGLE_CHARS[(faces.turn < 0).view(np.int8)]
-            if k:
-                order = np.argsort(np.concatenate((left + right, 2 * v)), kind="stable")
-                rows = rows[order]
-                chars = chars[order]
-        return _code("".join(chars.tolist()), rows, fov, max_range, view.compass, outline)
-
-    # -- steps ---------------------------------------------------------------------------------
-
-    def _grazing(
-        self,
-        r: NDArray[np.float64],
-        x: NDArray[np.float64],
-        y: NDArray[np.float64],
-        ret: NDArray[np.bool_],
-    ) -> NDArray[np.bool_]:
-        """Which pairs (i, i + 1) lie on a wall seen at a grazing angle.
-
-        Such a wall jumps by ``r * gap * tan(incidence)`` from beam to beam, which passes any
-        step threshold near 90 degrees of incidence, but its points stay on one line. A pair
-        is on a wall when four consecutive beams around it are collinear: its two beams and
-        one more on each side, or its near beam and the three beams on the far side (the far
-        surface continues back to the near point; the near side may be another object's
-        edge, as in a staircase of steps behind it). Beam ``j`` is collinear with its two
-        neighbours when each neighbour lies within ``graze_tol_abs + graze_tol_rel * r`` of
-        the line through ``j`` and the other neighbour, beyond ``j``.
-        """
-        o = self.options
-        n = r.shape[0]
-        dx = x[1:] - x[:-1]
-        dy = y[1:] - y[:-1]
-        seg = np.sqrt(dx * dx + dy * dy)
-        # Beam j (1 .. n - 2) continues the line of j - 1 and j + 1 when each neighbour lies
-        # within its tolerance of the line through j and the other neighbour.
-        cross = np.abs(dx[:-1] * dy[1:] - dy[:-1] * dx[1:])
-        dot = dx[:-1] * dx[1:] + dy[:-1] * dy[1:]
-        tol = o.graze_tol_abs + o.graze_tol_rel * r
-        line = np.zeros(n + 2, dtype=bool)  # line[j + 1]: beam j on the line of j - 1, j + 1
-        line[2:-2] = (
-            (cross <= tol[2:] * seg[:-1])
-            & (cross <= tol[:-2] * seg[1:])
-            & (dot > 0)
-            & ret[:-2]
-            & ret[1:-1]
-            & ret[2:]
+        # OpenCV's line splitting of every long run, with its farthest beam's tolerance.
+        kept: list[NDArray[np.float32]] = []
+        for a, e, eps in zip(first.tolist(), last.tolist(), eps_run.tolist(), strict=True):
+            split = np.asarray(cv2.approxPolyDP(points[a : e + 1], eps, False), np.float32)
+            if split.shape[0] > 2:
+                kept.append(split.reshape(-1, 2)[1:-1])
+        inner = np.concatenate(kept) if kept else _NO_POINTS
+        rows, chars = _encode_faces(
+            state, inner, beams.bearings, beams.mid, beams.low, beams.high, self._params
         )
-        # For the pair (i, i + 1): beams i - 1 .. i + 2 collinear is line[i] & line[i + 1].
-        centre = line[1:-2] & line[2:-1]  # index i: line at beams i and i + 1
-        centre = centre[: n - 1]
-        # The near beam and three far beams: i .. i + 3 (near i) or i - 2 .. i + 1 (near i + 1).
-        ahead = line[2:-1] & line[3:]  # beams i + 1 and i + 2
-        behind = line[0:-3] & line[1:-2]  # beams i - 1 and i
-        near_first = r[:-1] < r[1:]
-        far_side = np.where(near_first, ahead[: n - 1], behind[: n - 1])
-        result: NDArray[np.bool_] = centre | far_side
-        return result
-
-    def _merge_lone_beams(
-        self,
-        left: NDArray[np.intp],
-        right: NDArray[np.intp],
-        lone: NDArray[np.bool_],
-        r: NDArray[np.float64],
-        ret: NDArray[np.bool_],
-        gap: NDArray[np.float64],
-    ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """Replace the two steps around a lone beam (a run of one beam) by at most one.
-
-        A surface seen by a single beam between two steps (the tip of an object, a staircase
-        of steps, a gap in a wall one beam wide, a noise spike) comes and goes from one view
-        to the next. The beams on either side of a chain of such lone beams decide: one step
-        between them when their ranges jump (``"D D"`` becomes ``"D"``), none when they do
-        not (``"U D"`` around a one-beam gap, or ``"D U"`` around a one-beam pole, vanish).
-
-        Returns:
-            The steps' beams on their lower-bearing and higher-bearing sides.
-        """
-        o = self.options
-        lone_beams = lone.nonzero()[0] + 1
-        cut = (np.diff(lone_beams) > 1).nonzero()[0]
-        firsts = lone_beams[np.concatenate(([0], cut + 1))]
-        lasts = lone_beams[np.concatenate((cut, [lone_beams.size - 1]))]
-        drop = np.zeros(r.shape[0], dtype=bool)
-        extra_left: list[int] = []
-        extra_right: list[int] = []
-        for first, last in zip(firsts.tolist(), lasts.tolist(), strict=True):
-            a = first - 1
-            b = last + 1
-            drop[a : last + 1] = True
-            if ret[a] and ret[b]:
-                near = min(r[a], r[b])
-                spacing = float(gap[a : last + 1].sum())
-                threshold = max(o.step_abs, o.step_rel * near) + o.step_spacing * near * spacing
-                if abs(r[b] - r[a]) <= threshold:
-                    continue
-            elif not (ret[a] or ret[b]):
-                continue
-            extra_left.append(a)
-            extra_right.append(b)
-        keep = ~drop[left]
-        left = np.concatenate((left[keep], np.array(extra_left, dtype=np.intp)))
-        right = np.concatenate((right[keep], np.array(extra_right, dtype=np.intp)))
-        order = np.argsort(left, kind="stable")
-        return left[order], right[order]
-
-    # -- angles --------------------------------------------------------------------------------
-
-    def _split_runs(
-        self,
-        run_start: NDArray[np.intp],
-        run_end: NDArray[np.intp],
-        x: NDArray[np.float64],
-        y: NDArray[np.float64],
-        r: NDArray[np.float64],
-        ret: NDArray[np.bool_],
-        tol: NDArray[np.float64],
-        beams: _Beams,
-    ) -> NDArray[np.intp]:
-        """Recursive line splitting (Douglas-Peucker) of every run, with a tolerance that
-        grows with range.
-
-        OpenCV's ``approxPolyDP`` first splits each run with the tolerance of its farthest
-        beam, the largest of the run (every split it makes stands out of the noise anywhere in
-        the run). In a run whose nearest beam's tolerance is below ``_REFINE`` times that (a
-        wall seen obliquely, from near to four times as far), :func:`_split` goes on
-        splitting the pieces with every beam's own tolerance, so that a near corner is not
-        held to the far end's tolerance. (Refining every run measured no better on the paper
-        loop, and cost a fifth of the encoding time.)
-
-        Returns:
-            The sorted beam indices that end faces: every run's ends and the split points.
-        """
-        o = self.options
-        long_runs = (run_end - run_start > 1).nonzero()[0]
-        n = x.shape[0]
-        if not long_runs.size:
-            return _sorted_set(n, run_start, run_end)
-        farthest = np.maximum.reduceat(np.where(ret, r, 0.0), run_start)[long_runs]
-        eps_run = o.split_tol_abs + o.split_tol_rel * farthest
-        eps = eps_run.tolist()
-        points = np.empty((x.shape[0], 2), dtype=np.float32)
-        points[:, 0] = x
-        points[:, 1] = y
-        first = run_start[long_runs]
-        last = run_end[long_runs]
-        kept_points: list[NDArray[np.float32]] = []
-        for k, (a, e) in enumerate(zip(first.tolist(), last.tolist(), strict=True)):
-            kept = np.asarray(cv2.approxPolyDP(points[a : e + 1], eps[k], False), np.float32)
-            if kept.shape[0] > 2:
-                kept_points.append(kept.reshape(-1, 2)[1:-1])
-        pieces = np.concatenate((first, last))
-        if kept_points:
-            inner = np.concatenate(kept_points)
-            at = np.searchsorted(beams.mid, np.arctan2(inner[:, 1], inner[:, 0]))
-            pieces = _sorted_set(n, pieces, at)
-        nearest = np.minimum.reduceat(r, run_start)[long_runs]
-        deep = o.split_tol_abs + o.split_tol_rel * nearest < _REFINE * eps_run
-        if not deep.any():
-            return _sorted_set(n, run_start, run_end, pieces)
-        a = pieces[:-1]
-        e = pieces[1:]
-        run = np.searchsorted(last, a, side="left")
-        run_c = np.minimum(run, last.size - 1)
-        within = (run < last.size) & (e <= last[run_c]) & deep[run_c]
-        more = _split(a[within], e[within], x, y, tol)
-        return _sorted_set(n, run_start, run_end, pieces, more)
-
-    def _faces(
-        self,
-        breaks: NDArray[np.intp],
-        starts: NDArray[np.bool_],
-        ends: NDArray[np.bool_],
-        x: NDArray[np.float64],
-        y: NDArray[np.float64],
-        tol: NDArray[np.float64],
-    ) -> _Faces:
-        """Fit a line to every face, merge faces that do not make a vertex, find the vertices.
-
-        Args:
-            breaks: the sorted face ends from :func:`_split` (run ends included).
-            starts: which beams start a run.
-            ends: which beams end a run.
-            x: the beams' points, robot frame.
-            y: the beams' points, robot frame.
-            tol: the line-splitting tolerance of every beam.
-
-        Returns:
-            The faces and the vertices between them.
-        """
-        o = self.options
-        n = x.shape[0]
-        sums = _moments(x, y)
-        empty_i = np.empty(0, dtype=np.intp)
-        empty_f = np.empty(0)
-        v = empty_i
-        turn = vx = vy = empty_f
-        for _ in range(_MAX_MERGE_ROUNDS):
-            # A face joins consecutive breaks, unless the first one ends a run.
-            a = breaks[:-1]
-            e = breaks[1:]
-            face = ~ends[a]
-            a = a[face]
-            e = e[face]
-            joint = (e[:-1] == a[1:]).nonzero()[0]  # the face left of each vertex
-            if not joint.size:
-                v = empty_i
-                turn = vx = vy = empty_f
-                break
-            # Fit each face without the beams it shares with a neighbouring face (the corner
-            # lies between them and either may be on the other face), when it has beams to
-            # spare.
-            spare = e - a >= 4
-            cx, cy, ux, uy = _fit_lines(sums, a + (spare & ~starts[a]), e - (spare & ~ends[e]))
-            lf = joint
-            rf = joint + 1
-            cross = ux[lf] * uy[rf] - uy[lf] * ux[rf]
-            dot = ux[lf] * ux[rf] + uy[lf] * uy[rf]
-            v = e[lf]
-            pa = a[lf]
-            pe = e[rf]
-            # A vertex must turn the boundary by angle_min_deg, and still stand out of the
-            # chord of its final neighbours as line splitting required of the larger chord.
-            qx = x[pe] - x[pa]
-            qy = y[pe] - y[pa]
-            chord = np.sqrt(qx * qx + qy * qy) * tol[v]
-            score = np.abs(qx * (y[v] - y[pa]) - qy * (x[v] - x[pa]))
-            score /= np.where(chord > 0, chord, 1.0)
-            remove = (dot > self._cos_turn_min) | (score <= 1.0)
-            n_left = v - pa
-            n_right = pe - v
-            short_left = n_left < o.min_face_beams
-            short_right = n_right < o.min_face_beams
-            at_start = starts[pa]
-            at_end = ends[pe]
-            if o.short_face_gain > 0 and (short_left.any() or short_right.any()):
-                # A one-interval face at a run end counts when its far beam lies clearly off
-                # the other face's line.
-                gain = o.short_face_gain
-                off_left = np.abs(ux[rf] * (y[pa] - cy[rf]) - uy[rf] * (x[pa] - cx[rf]))
-                off_right = np.abs(ux[lf] * (y[pe] - cy[lf]) - uy[lf] * (x[pe] - cx[lf]))
-                short_left &= ~(at_start & (off_left > gain * tol[pa]))
-                short_right &= ~(at_end & (off_right > gain * tol[pe]))
-            remove |= (short_left & at_start) | (short_right & at_end)
-            # A short face between two vertices: the corner lies between two beams and line
-            # splitting marked both. Keep the one standing out more; dropping both would
-            # lose the corner (docs/encoder.md).
-            pair = (short_right[:-1] & (rf[:-1] == lf[1:])).nonzero()[0]
-            if pair.size:
-                remove[np.where(score[pair] < score[pair + 1], pair, pair + 1)] = True
-            # Remove only the weakest of neighbouring candidates in one round: the others'
-            # chords change when it goes.
-            if remove.any() and rf.size > 1:
-                adjacent = rf[:-1] == lf[1:]
-                weak = np.where(remove, score, np.inf)
-                spared = np.zeros(remove.size, dtype=bool)
-                spared[:-1] = adjacent & (weak[1:] < weak[:-1])
-                spared[1:] |= adjacent & (weak[:-1] <= weak[1:])
-                remove &= ~spared
-            if not remove.any():
-                turn = np.arctan2(cross, dot)
-                vx, vy = _intersect(cx[lf], cy[lf], ux[lf], uy[lf], cx[rf], cy[rf], ux[rf], uy[rf])
-                break
-            drop = np.zeros(n, dtype=bool)
-            drop[v[remove]] = True
-            breaks = breaks[~drop[breaks]]
-        else:  # pragma: no cover - the rounds always settle well before the limit
-            v = empty_i
-            turn = vx = vy = empty_f
-        dx = x[e] - x[a]
-        dy = y[e] - y[a]
-        length = np.sqrt(dx * dx + dy * dy)
-        ending = np.zeros(n)
-        ending[e] = length
-        starting = np.zeros(n)
-        starting[a] = length
-        return _Faces(v, turn, vx, vy, ending, starting)
-
-
-@dataclass(frozen=True, slots=True)
-class _Faces:
-    """The vertices of a view, and the lengths of the faces ending and starting at each beam."""
-
-    vertices: NDArray[np.intp]
-    turn: NDArray[np.float64]
-    vx: NDArray[np.float64]
-    vy: NDArray[np.float64]
-    ending: NDArray[np.float64]
-    starting: NDArray[np.float64]
+        outline = None
+        if o.outline_points:
+            r, x, y = state[0], state[1], state[2]
+            outline = self._outline(x, y, r < max_range)
+        return Code(chars.tobytes().decode("ascii"), rows, fov, max_range, view.compass, outline)
 
 
 class _Beams:
@@ -596,130 +280,685 @@ class _Beams:
         self.high[:-1] += 0.45 * self.gap
 
 
-def _split(
-    seg_a: NDArray[np.intp],
-    seg_e: NDArray[np.intp],
+# -- the compiled kernel ---------------------------------------------------------------------
+#
+# One pass over the beams, compiled by numba. Every step mirrors, operation for operation, the
+# array version this replaced (kept in tests/singular_points_reference.py), so
+# that every code is bit-identical: the same IEEE operations in the same order, the same
+# tie-breaking, cv2.approxPolyDP's own arithmetic (float32 points, double sums), and numpy's
+# pairwise summation where a sum spans beams.
+
+_State = tuple[
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.bool_],
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    NDArray[np.intp],
+    NDArray[np.intp],
+    NDArray[np.intp],
+    NDArray[np.intp],
+    NDArray[np.float64],
+    NDArray[np.bool_],
+]
+"""What the first half of encoding leaves the second: ``(r, x, y, starts, ends, tol, left,
+right, first, last, eps_run, deep)``: ranges (no-returns at the max range), points, run starts
+and ends, line-splitting tolerances, the steps' beams on either side, and the long runs."""
+_Runs = tuple[NDArray[np.float32], _State]
+_STEP_ABS, _STEP_REL, _STEP_SPACING, _GRAZE_ABS, _GRAZE_REL = 0, 1, 2, 3, 4
+_SPLIT_ABS, _SPLIT_REL, _COS_TURN_MIN, _MIN_FACE, _SHORT_GAIN = 5, 6, 7, 8, 9
+_CODE_U, _CODE_D, _CODE_T, _CODE_O = (
+    ord(c) for c in (STEP_UP, STEP_DOWN, ANGLE_TOWARD, ANGLE_OUTWARD)
+)
+
+
+@njit(cache=True, error_model="numpy")
+def _pairwise_sum(a: NDArray[np.float64], lo: int, n: int) -> float:  # pragma: no cover
+    """``a[lo : lo + n].sum()`` as numpy sums it (pairwise, eight accumulators a block)."""
+    if n < 8:
+        res: float = -0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return float(res)
+    half = n // 2
+    half -= half % 8
+    total: float = _pairwise_sum(a, lo, half) + _pairwise_sum(a, lo + half, n - half)
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def _np_min(a: float, b: float) -> float:  # pragma: no cover
+    """``np.minimum(a, b)``: a NaN wins."""
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def _np_max(a: float, b: float) -> float:  # pragma: no cover
+    """``np.maximum(a, b)``: a NaN wins."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def _encode_runs(
+    raw: NDArray[np.float64],
+    max_range: float,
+    cos_b: NDArray[np.float64],
+    sin_b: NDArray[np.float64],
+    gap: NDArray[np.float64],
+    prm: NDArray[np.float64],
+) -> _Runs:  # pragma: no cover
+    """The first half of encoding one view of at least four beams (ranges and bearings alike
+    in shape): its points, steps and runs, and the runs that line splitting splits. Between the
+    halves, OpenCV's ``approxPolyDP`` splits those runs (:meth:`SingularPoints.encode`).
+
+    Returns:
+        ``(points, state)``: the beams' points as float32 rows ``(x, y)`` for OpenCV, and the
+        state :func:`_encode_faces` goes on from (see :data:`_Runs`); no run when no beam has
+        a return.
+    """
+    n = raw.shape[0]
+    m1 = n - 1
+    step_abs = prm[_STEP_ABS]
+    step_rel = prm[_STEP_REL]
+    step_spacing = prm[_STEP_SPACING]
+    split_abs = prm[_SPLIT_ABS]
+    split_rel = prm[_SPLIT_REL]
+    ret = np.empty(n, np.bool_)
+    r = np.empty(n)
+    x = np.empty(n)
+    y = np.empty(n)
+    any_ret = False
+    for i in range(n):
+        ok = raw[i] < max_range
+        ret[i] = ok
+        any_ret = any_ret or ok
+        r[i] = raw[i] if ok else max_range
+        x[i] = r[i] * cos_b[i]
+        y[i] = r[i] * sin_b[i]
+    if not any_ret:
+        return _no_runs(n)
+
+    # -- steps between neighbouring beams
+    both = np.empty(m1, np.bool_)
+    jump = np.empty(m1, np.bool_)
+    any_jump = False
+    for i in range(m1):
+        both[i] = ret[i] and ret[i + 1]
+        near = _np_min(r[i], r[i + 1])
+        threshold = _np_max(step_abs, step_rel * near) + step_spacing * near * gap[i]
+        jump[i] = both[i] and abs(r[i + 1] - r[i]) > threshold
+        any_jump = any_jump or jump[i]
+    if any_jump:
+        _reject_grazing(jump, r, x, y, ret, prm[_GRAZE_ABS], prm[_GRAZE_REL])
+    step = np.empty(m1, np.bool_)
+    for i in range(m1):
+        step[i] = jump[i] or (ret[i] != ret[i + 1])
+    step[0] = False
+    step[m1 - 1] = False
+    left = np.empty(m1, np.intp)
+    right = np.empty(m1, np.intp)
+    k = _steps(step, r, ret, gap, step_abs, step_rel, step_spacing, left, right)
+
+    # -- runs of returns without a step, and their polygon faces
+    starts = np.empty(n, np.bool_)
+    ends = np.empty(n, np.bool_)
+    starts[0] = ret[0]
+    ends[n - 1] = ret[n - 1]
+    for i in range(m1):
+        inside = both[i] and not step[i]
+        starts[i + 1] = ret[i + 1] and not inside
+        ends[i] = ret[i] and not inside
+    tol = np.empty(n)
+    for i in range(n):
+        tol[i] = split_abs + split_rel * r[i]
+    first, last, eps_run, deep = _long_runs(starts, ends, r, ret, split_abs, split_rel)
+    points = np.empty((n, 2), np.float32)
+    for i in range(n):
+        points[i, 0] = x[i]
+        points[i, 1] = y[i]
+    return points, (r, x, y, starts, ends, tol, left[:k], right[:k], first, last, eps_run, deep)
+
+
+@njit(cache=True, error_model="numpy")
+def _no_runs(n: int) -> _Runs:  # pragma: no cover
+    """The state of a view without a return: no run."""
+    f = np.empty(0)
+    i = np.empty(0, np.intp)
+    m = np.empty(0, np.bool_)
+    return np.empty((0, 2), np.float32), (f, f, f, m, m, f, i, i, i, i, f, m)
+
+
+@njit(cache=True, error_model="numpy")
+def _encode_faces(
+    state: _State,
+    inner: NDArray[np.float32],
+    b: NDArray[np.float64],
+    mid: NDArray[np.float64],
+    low: NDArray[np.float64],
+    high: NDArray[np.float64],
+    prm: NDArray[np.float64],
+) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:  # pragma: no cover
+    """The second half of encoding a view, after OpenCV split its long runs: the points
+    ``inner`` OpenCV kept inside them (float32 rows ``(x, y)``) become face ends, faces are
+    refined, fitted and merged, and the symbols assembled.
+
+    Returns:
+        The float32 descriptor rows and the symbols' character codes, in scan order.
+    """
+    r, x, y, starts, ends, tol, left, right, first, last, _, deep = state
+    k = left.shape[0]
+    breaks = _split_pieces(starts, ends, x, y, tol, first, last, deep, inner, mid)
+
+    vertex, turn, vx, vy, ending, starting = _faces(breaks, starts, ends, x, y, tol, prm)
+
+    # -- assemble the symbols in scan order
+    mv = vertex.shape[0]
+    rows = np.empty((k + mv, COLUMNS), np.float32)
+    chars = np.empty(k + mv, np.uint8)
+    s = 0
+    q = 0
+    for row in range(k + mv):
+        if s < k and (q >= mv or left[s] + right[s] <= 2 * vertex[q]):
+            a = left[s]
+            e = right[s]
+            ra = r[a]
+            re = r[e]
+            step_near = _np_min(ra, re)
+            rows[row, BEARING] = 0.5 * (b[a] + b[e])
+            rows[row, RANGE] = step_near
+            rows[row, NEAR] = step_near
+            rows[row, FAR] = _np_max(ra, re)
+            rows[row, VERTEX_ANGLE] = 0.0
+            rows[row, LEFT_LEN] = ending[a]
+            rows[row, RIGHT_LEN] = starting[e]
+            chars[row] = _CODE_U if re > ra else _CODE_D
+            s += 1
+        else:
+            v = vertex[q]
+            # The corner lies within half a beam of the beam that split the faces.
+            vb = _np_min(_np_max(math.atan2(vy[q], vx[q]), low[v]), high[v])
+            vr = math.sqrt(vx[q] * vx[q] + vy[q] * vy[q])
+            rows[row, BEARING] = vb
+            rows[row, RANGE] = vr
+            rows[row, NEAR] = vr
+            rows[row, FAR] = vr
+            rows[row, VERTEX_ANGLE] = math.pi - abs(turn[q])
+            rows[row, LEFT_LEN] = ending[v]
+            rows[row, RIGHT_LEN] = starting[v]
+            chars[row] = _CODE_T if turn[q] < 0 else _CODE_O
+            q += 1
+    return rows, chars
+
+
+@njit(cache=True, error_model="numpy")
+def _reject_grazing(
+    jump: NDArray[np.bool_],
+    r: NDArray[np.float64],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    ret: NDArray[np.bool_],
+    graze_abs: float,
+    graze_rel: float,
+) -> None:  # pragma: no cover
+    """Clear the jumps between pairs (i, i + 1) that lie on a wall seen at a grazing angle.
+
+    Such a wall jumps by ``r * gap * tan(incidence)`` from beam to beam, which passes any step
+    threshold near 90 degrees of incidence, but its points stay on one line. A pair is on a
+    wall when four consecutive beams around it are collinear: its two beams and one more on
+    each side, or its near beam and the three beams on the far side (the far surface continues
+    back to the near point; the near side may be another object's edge, as in a staircase of
+    steps behind it). Beam ``j`` is collinear with its two neighbours when each neighbour lies
+    within ``graze_tol_abs + graze_tol_rel * r`` of the line through ``j`` and the other
+    neighbour, beyond ``j``.
+    """
+    n = r.shape[0]
+    line = np.zeros(n + 2, np.bool_)  # line[j + 1]: beam j on the line of j - 1, j + 1
+    for j in range(1, n - 1):
+        dx0 = x[j] - x[j - 1]
+        dy0 = y[j] - y[j - 1]
+        dx1 = x[j + 1] - x[j]
+        dy1 = y[j + 1] - y[j]
+        seg0 = math.sqrt(dx0 * dx0 + dy0 * dy0)
+        seg1 = math.sqrt(dx1 * dx1 + dy1 * dy1)
+        cross = abs(dx0 * dy1 - dy0 * dx1)
+        dot = dx0 * dx1 + dy0 * dy1
+        line[j + 1] = (
+            cross <= (graze_abs + graze_rel * r[j + 1]) * seg0
+            and cross <= (graze_abs + graze_rel * r[j - 1]) * seg1
+            and dot > 0
+            and ret[j - 1]
+            and ret[j]
+            and ret[j + 1]
+        )
+    for i in range(n - 1):
+        if jump[i]:
+            centre = line[i + 1] and line[i + 2]
+            # The near beam and three far beams: i .. i + 3 (near i) or i - 2 .. i + 1.
+            near_first = r[i] < r[i + 1]
+            far_side = (line[i + 2] and line[i + 3]) if near_first else (line[i] and line[i + 1])
+            if centre or far_side:
+                jump[i] = False
+
+
+@njit(cache=True, error_model="numpy")
+def _steps(
+    step: NDArray[np.bool_],
+    r: NDArray[np.float64],
+    ret: NDArray[np.bool_],
+    gap: NDArray[np.float64],
+    step_abs: float,
+    step_rel: float,
+    step_spacing: float,
+    left: NDArray[np.intp],
+    right: NDArray[np.intp],
+) -> int:  # pragma: no cover
+    """Write the steps' beams on their lower-bearing and higher-bearing sides to ``left`` and
+    ``right`` in scan order; return how many.
+
+    The two steps around a lone beam (a run of one beam) become at most one. A surface seen by
+    a single beam between two steps (the tip of an object, a staircase of steps, a gap in a
+    wall one beam wide, a noise spike) comes and goes from one view to the next. The beams on
+    either side of a chain of such lone beams decide: one step between them when their ranges
+    jump (``"D D"`` becomes ``"D"``), none when they do not (``"U D"`` around a one-beam gap,
+    or ``"D U"`` around a one-beam pole, vanish).
+    """
+    m1 = step.shape[0]
+    n = m1 + 1
+    drop = np.zeros(n, np.bool_)
+    merged = np.full(n, -1, np.intp)  # merged[a]: the far side of the step replacing a chain
+    i = 0
+    while i < m1 - 1:
+        if not (step[i] and step[i + 1]):
+            i += 1
+            continue
+        j = i
+        while j + 2 < m1 and step[j + 1] and step[j + 2]:
+            j += 1
+        a = i  # the chain of lone beams i + 1 .. j + 1
+        last = j + 1
+        e = last + 1
+        drop[a : last + 1] = True
+        keep = True
+        if ret[a] and ret[e]:
+            near = r[e] if r[e] < r[a] else r[a]
+            spacing = _pairwise_sum(gap, a, last + 1 - a)
+            threshold = step_abs
+            if step_rel * near > threshold:
+                threshold = step_rel * near
+            threshold = threshold + step_spacing * near * spacing
+            keep = not (abs(r[e] - r[a]) <= threshold)
+        elif not (ret[a] or ret[e]):
+            keep = False
+        if keep:
+            merged[a] = e
+        i = j + 1
+    k = 0
+    for i in range(m1):
+        if step[i] and not drop[i]:
+            left[k] = i
+            right[k] = i + 1
+            k += 1
+        elif merged[i] >= 0:
+            left[k] = i
+            right[k] = merged[i]
+            k += 1
+    return k
+
+
+@njit(cache=True, error_model="numpy")
+def _long_runs(
+    starts: NDArray[np.bool_],
+    ends: NDArray[np.bool_],
+    r: NDArray[np.float64],
+    ret: NDArray[np.bool_],
+    split_abs: float,
+    split_rel: float,
+) -> tuple[
+    NDArray[np.intp], NDArray[np.intp], NDArray[np.float64], NDArray[np.bool_]
+]:  # pragma: no cover
+    """The runs of more than two beams: their first and last beams, the tolerance of their
+    farthest beam (OpenCV splits the run with it), and whether the nearest beam's tolerance is
+    below ``_REFINE`` times that (the run is then refined beam by beam)."""
+    n = r.shape[0]
+    run_start = starts.nonzero()[0]
+    run_end = ends.nonzero()[0]
+    runs = run_start.shape[0]
+    first = np.empty(runs, np.intp)
+    last = np.empty(runs, np.intp)
+    eps_run = np.empty(runs)
+    deep = np.empty(runs, np.bool_)
+    count = 0
+    for k in range(runs):
+        if run_end[k] - run_start[k] > 1:
+            # Over the beams up to the next run's start, as np.maximum.reduceat took them.
+            stop = run_start[k + 1] if k + 1 < runs else n
+            farthest = r[run_start[k]] if ret[run_start[k]] else 0.0
+            nearest = r[run_start[k]]
+            for i in range(run_start[k] + 1, stop):
+                farthest = _np_max(farthest, r[i] if ret[i] else 0.0)
+                nearest = _np_min(nearest, r[i])
+            first[count] = run_start[k]
+            last[count] = run_end[k]
+            eps_run[count] = split_abs + split_rel * farthest
+            deep[count] = split_abs + split_rel * nearest < _REFINE * eps_run[count]
+            count += 1
+    return first[:count], last[:count], eps_run[:count], deep[:count]
+
+
+@njit(cache=True, error_model="numpy")
+def _split_pieces(
+    starts: NDArray[np.bool_],
+    ends: NDArray[np.bool_],
     x: NDArray[np.float64],
     y: NDArray[np.float64],
     tol: NDArray[np.float64],
-) -> NDArray[np.intp]:
-    """Recursive line splitting of the chords ``seg_a[k] .. seg_e[k]`` at once, one level of
-    the recursion a pass.
+    first: NDArray[np.intp],
+    last: NDArray[np.intp],
+    deep: NDArray[np.bool_],
+    inner: NDArray[np.float32],
+    mid: NDArray[np.float64],
+) -> NDArray[np.bool_]:  # pragma: no cover
+    """Which beams end faces: every run's ends, the points OpenCV kept inside the long runs
+    (``inner``, found by bearing), and, in the runs to refine, the split points of
+    :func:`_split` between those.
 
-    A chord splits at its interior beam farthest from it relative to that beam's tolerance,
-    when that beam is farther than its tolerance.
-
-    Returns:
-        The split points (beam indices), unsorted.
+    OpenCV's ``approxPolyDP`` first splits each run with the tolerance of its farthest beam,
+    the largest of the run (every split it makes stands out of the noise anywhere in the run).
+    In a run whose nearest beam's tolerance is below ``_REFINE`` times that (a wall seen
+    obliquely, from near to four times as far), :func:`_split` goes on splitting the pieces
+    with every beam's own tolerance, so that a near corner is not held to the far end's
+    tolerance. (Refining every run measured no better on the paper loop, and cost a fifth of
+    the encoding time.)
     """
-    found = [np.empty(0, dtype=np.intp)]
-    keep = seg_e - seg_a > 1
-    seg_a = seg_a[keep]
-    seg_e = seg_e[keep]
-    while seg_a.size:
-        inner = seg_e - seg_a - 1
-        first = np.cumsum(inner) - inner
-        count = int(first[-1] + inner[-1])
-        ax = x[seg_a]
-        ay = y[seg_a]
-        ux = x[seg_e] - ax
-        uy = y[seg_e] - ay
-        length = np.sqrt(ux * ux + uy * uy)
-        inv = 1.0 / np.where(length > 0, length, 1.0)
-        # Per beam: the chord it belongs to, as (ax, ay, ux / length, uy / length, offset).
-        chords = np.repeat(np.stack((ax, ay, ux * inv, uy * inv, seg_a + 1 - first)), inner, axis=1)
-        pos = np.arange(count) + chords[4].astype(np.intp)
-        dev = np.abs(chords[2] * (y[pos] - chords[1]) - chords[3] * (x[pos] - chords[0]))
-        dev /= tol[pos]
-        seg = np.repeat(np.arange(seg_a.size), inner)
-        best = np.lexsort((-dev, seg))[first]
-        split = dev[best] > 1.0
-        if not split.any():
-            break
-        at = pos[best[split]]
-        found.append(at)
-        seg_a, seg_e = seg_a[split], seg_e[split]
-        left = at - seg_a > 1
-        right = seg_e - at > 1
-        seg_a, seg_e = (
-            np.concatenate((seg_a[left], at[right])),
-            np.concatenate((at[left], seg_e[right])),
-        )
-    return np.concatenate(found)
-
-
-def _sorted_set(n: int, *indices: NDArray[np.intp]) -> NDArray[np.intp]:
-    """The distinct beam indices (below ``n``) of ``indices``, sorted."""
-    mark = np.zeros(n, dtype=bool)
-    for index in indices:
-        mark[index] = True
-    result: NDArray[np.intp] = mark.nonzero()[0]
-    return result
-
-
-def _moments(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Prefix sums of 1, x, y, x x, x y, y y over the beams (a leading column of zeros)."""
     n = x.shape[0]
-    terms = np.empty((6, n + 1))
-    terms[:, 0] = 0.0
-    terms[0, 1:] = 1.0
-    terms[1, 1:] = x
-    terms[2, 1:] = y
-    terms[3, 1:] = x * x
-    terms[4, 1:] = x * y
-    terms[5, 1:] = y * y
-    result: NDArray[np.float64] = np.cumsum(terms, axis=1)
-    return result
+    breaks = starts | ends
+    count = first.shape[0]
+    pieces = np.zeros(n, np.bool_)
+    for k in range(count):
+        pieces[first[k]] = True
+        pieces[last[k]] = True
+    for i in range(inner.shape[0]):
+        bearing = np.float64(math.atan2(inner[i, 1], inner[i, 0]))
+        pieces[np.searchsorted(mid, bearing)] = True
+    breaks |= pieces
+    any_deep = False
+    for k in range(count):
+        any_deep = any_deep or deep[k]
+    if not any_deep:
+        return breaks
+    # The pieces between consecutive marks: sorted when OpenCV kept an inner point, and
+    # otherwise (as the array version took them) the runs' first beams, then their last ones.
+    order = pieces.nonzero()[0] if inner.shape[0] else np.concatenate((first, last))
+    stack = np.empty(2 * n + 8, np.intp)
+    for j in range(order.shape[0] - 1):
+        a = order[j]
+        e = order[j + 1]
+        run = np.searchsorted(last, a)
+        run_c = min(run, count - 1)
+        if run < count and e <= last[run_c] and deep[run_c] and e - a > 1:
+            _split(a, e, x, y, tol, breaks, stack)
+    return breaks
 
 
-def _fit_lines(
-    sums: NDArray[np.float64], a: NDArray[np.intp], e: NDArray[np.intp]
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """The total-least-squares line of beams ``a[k] .. e[k]`` of every face ``k``.
+@njit(cache=True, error_model="numpy")
+def _split(
+    a: int,
+    e: int,
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    tol: NDArray[np.float64],
+    breaks: NDArray[np.bool_],
+    stack: NDArray[np.intp],
+) -> None:  # pragma: no cover
+    """Recursive line splitting of the chord ``a .. e``: a chord splits at its interior beam
+    farthest from it relative to that beam's tolerance (the first of equals), when that beam
+    is farther than its tolerance. Marks the split points in ``breaks``."""
+    stack[0] = a
+    stack[1] = e
+    top = 1
+    while top > 0:
+        top -= 1
+        a = stack[2 * top]
+        e = stack[2 * top + 1]
+        ax = x[a]
+        ay = y[a]
+        ux = x[e] - ax
+        uy = y[e] - ay
+        length = math.sqrt(ux * ux + uy * uy)
+        inv = 1.0 / (length if length > 0 else 1.0)
+        cux = ux * inv
+        cuy = uy * inv
+        best = -1
+        best_dev = 0.0
+        for p in range(a + 1, e):
+            dev = abs(cux * (y[p] - ay) - cuy * (x[p] - ax)) / tol[p]
+            if best < 0 or dev > best_dev or (best_dev != best_dev and dev == dev):
+                best = p
+                best_dev = dev
+        if best_dev > 1.0:
+            breaks[best] = True
+            if best - a > 1:
+                stack[2 * top] = a
+                stack[2 * top + 1] = best
+                top += 1
+            if e - best > 1:
+                stack[2 * top] = best
+                stack[2 * top + 1] = e
+                top += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _faces(
+    breaks: NDArray[np.bool_],
+    starts: NDArray[np.bool_],
+    ends: NDArray[np.bool_],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    tol: NDArray[np.float64],
+    prm: NDArray[np.float64],
+) -> tuple[
+    NDArray[np.intp],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]:  # pragma: no cover
+    """Fit a line to every face, merge faces that do not make a vertex, find the vertices.
 
     Args:
-        sums: the prefix sums of :func:`_moments`.
-        a: the first beam of every face.
-        e: the last beam of every face.
+        breaks: which beams end faces (run ends included); changed in place.
+        starts: which beams start a run.
+        ends: which beams end a run.
+        x: the beams' points, robot frame.
+        y: the beams' points, robot frame.
+        tol: the line-splitting tolerance of every beam.
+        prm: the options (see ``_STEP_ABS`` ...).
 
     Returns:
-        The centroid ``(cx, cy)`` and the unit direction ``(ux, uy)``, oriented in scan order
-        (from beam ``a`` toward beam ``e``).
+        The vertices' beams, their turns and points ``(vx, vy)``, and the lengths of the faces
+        ending and starting at each beam.
     """
-    m = sums[:, e + 1] - sums[:, a]
-    count = m[0]
-    cx = m[1] / count
-    cy = m[2] / count
-    sxx = m[3] - cx * m[1]
-    sxy = m[4] - cx * m[2]
-    syy = m[5] - cy * m[2]
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    ux = np.cos(theta)
-    uy = np.sin(theta)
-    # Orient along the scan: counter-clockwise about the robot, as bearings increase.
-    flip = cx * uy - cy * ux < 0
-    ux[flip] = -ux[flip]
-    uy[flip] = -uy[flip]
-    return cx, cy, ux, uy
-
-
-def _intersect(
-    ax: NDArray[np.float64],
-    ay: NDArray[np.float64],
-    aux: NDArray[np.float64],
-    auy: NDArray[np.float64],
-    bx: NDArray[np.float64],
-    by: NDArray[np.float64],
-    bux: NDArray[np.float64],
-    buy: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Where line ``a`` (point, unit direction) crosses line ``b`` (the midpoint of their
-    points where they are parallel, which a vertex's minimum turn rules out)."""
-    denom = aux * buy - auy * bux
-    parallel = np.abs(denom) < 1e-12
-    s = ((bx - ax) * buy - (by - ay) * bux) / np.where(parallel, 1.0, denom)
-    s[parallel] = 0.0
-    return ax + s * aux, ay + s * auy
+    n = x.shape[0]
+    cos_turn_min = prm[_COS_TURN_MIN]
+    min_face = prm[_MIN_FACE]
+    gain = prm[_SHORT_GAIN]
+    # Prefix sums of 1, x, y, x x, x y, y y over the beams, from 0 (np.cumsum's order).
+    sums = np.zeros((6, n + 1))
+    for i in range(n):
+        sums[0, i + 1] = sums[0, i] + 1.0
+        sums[1, i + 1] = sums[1, i] + x[i]
+        sums[2, i + 1] = sums[2, i] + y[i]
+        sums[3, i + 1] = sums[3, i] + x[i] * x[i]
+        sums[4, i + 1] = sums[4, i] + x[i] * y[i]
+        sums[5, i + 1] = sums[5, i] + y[i] * y[i]
+    marks = breaks.nonzero()[0]
+    fa = np.empty(n, np.intp)
+    fe = np.empty(n, np.intp)
+    cx = np.empty(n)
+    cy = np.empty(n)
+    ux = np.empty(n)
+    uy = np.empty(n)
+    lf = np.empty(n, np.intp)
+    cross = np.empty(n)
+    dot = np.empty(n)
+    score = np.empty(n)
+    remove = np.empty(n, np.bool_)
+    short_right = np.empty(n, np.bool_)
+    joints = 0
+    faces = 0
+    settled = False
+    for _ in range(_MAX_MERGE_ROUNDS):
+        # A face joins consecutive breaks, unless the first one ends a run.
+        faces = 0
+        for j in range(marks.shape[0] - 1):
+            if not ends[marks[j]]:
+                fa[faces] = marks[j]
+                fe[faces] = marks[j + 1]
+                faces += 1
+        joints = 0
+        for f in range(faces - 1):
+            if fe[f] == fa[f + 1]:
+                lf[joints] = f
+                joints += 1
+        if joints == 0:
+            break
+        # Fit each face without the beams it shares with a neighbouring face (the corner lies
+        # between them and either may be on the other face), when it has beams to spare: the
+        # total-least-squares line, oriented in scan order.
+        for f in range(faces):
+            a = fa[f]
+            e = fe[f]
+            if e - a >= 4:
+                a += 0 if starts[a] else 1
+                e -= 0 if ends[e] else 1
+            m0 = sums[0, e + 1] - sums[0, a]
+            m1 = sums[1, e + 1] - sums[1, a]
+            m2 = sums[2, e + 1] - sums[2, a]
+            cx[f] = m1 / m0
+            cy[f] = m2 / m0
+            sxx = (sums[3, e + 1] - sums[3, a]) - cx[f] * m1
+            sxy = (sums[4, e + 1] - sums[4, a]) - cx[f] * m2
+            syy = (sums[5, e + 1] - sums[5, a]) - cy[f] * m2
+            theta = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+            ux[f] = math.cos(theta)
+            uy[f] = math.sin(theta)
+            if cx[f] * uy[f] - cy[f] * ux[f] < 0:  # counter-clockwise about the robot
+                ux[f] = -ux[f]
+                uy[f] = -uy[f]
+        any_remove = False
+        for q in range(joints):
+            lq = lf[q]
+            rq = lq + 1
+            cross[q] = ux[lq] * uy[rq] - uy[lq] * ux[rq]
+            dot[q] = ux[lq] * ux[rq] + uy[lq] * uy[rq]
+            v = fe[lq]
+            pa = fa[lq]
+            pe = fe[rq]
+            # A vertex must turn the boundary by angle_min_deg, and still stand out of the
+            # chord of its final neighbours as line splitting required of the larger chord.
+            qx = x[pe] - x[pa]
+            qy = y[pe] - y[pa]
+            chord = math.sqrt(qx * qx + qy * qy) * tol[v]
+            score[q] = abs(qx * (y[v] - y[pa]) - qy * (x[v] - x[pa])) / (
+                chord if chord > 0 else 1.0
+            )
+            gone = dot[q] > cos_turn_min or score[q] <= 1.0
+            short_left = v - pa < min_face
+            short_r = pe - v < min_face
+            if gain > 0:
+                # A one-interval face at a run end counts when its far beam lies clearly off
+                # the other face's line.
+                off_left = abs(ux[rq] * (y[pa] - cy[rq]) - uy[rq] * (x[pa] - cx[rq]))
+                off_right = abs(ux[lq] * (y[pe] - cy[lq]) - uy[lq] * (x[pe] - cx[lq]))
+                short_left = short_left and not (starts[pa] and off_left > gain * tol[pa])
+                short_r = short_r and not (ends[pe] and off_right > gain * tol[pe])
+            remove[q] = gone or (short_left and starts[pa]) or (short_r and ends[pe])
+            short_right[q] = short_r
+        # A short face between two vertices: the corner lies between two beams and line
+        # splitting marked both. Keep the one standing out more; dropping both would lose the
+        # corner (docs/encoder.md).
+        for q in range(joints - 1):
+            if short_right[q] and lf[q] + 1 == lf[q + 1]:
+                remove[q if score[q] < score[q + 1] else q + 1] = True
+        for q in range(joints):
+            any_remove = any_remove or remove[q]
+        # Remove only the weakest of neighbouring candidates in one round: the others' chords
+        # change when it goes.
+        if any_remove and joints > 1:
+            spared = np.zeros(joints, np.bool_)
+            for q in range(joints - 1):
+                if lf[q] + 1 == lf[q + 1]:
+                    weak = score[q] if remove[q] else np.inf
+                    weak_next = score[q + 1] if remove[q + 1] else np.inf
+                    if weak_next < weak:
+                        spared[q] = True
+                    if weak <= weak_next:
+                        spared[q + 1] = True
+            any_remove = False
+            for q in range(joints):
+                remove[q] = remove[q] and not spared[q]
+                any_remove = any_remove or remove[q]
+        if not any_remove:
+            settled = True
+            break
+        for q in range(joints):
+            if remove[q]:
+                breaks[fe[lf[q]]] = False
+        marks = breaks.nonzero()[0]
+    ending = np.zeros(n)
+    starting = np.zeros(n)
+    for f in range(faces):
+        dx = x[fe[f]] - x[fa[f]]
+        dy = y[fe[f]] - y[fa[f]]
+        length = math.sqrt(dx * dx + dy * dy)
+        ending[fe[f]] = length
+        starting[fa[f]] = length
+    if not settled:
+        joints = 0  # no joint, or the rounds did not settle (they always do well before)
+    vertex = np.empty(joints, np.intp)
+    turn = np.empty(joints)
+    vx = np.empty(joints)
+    vy = np.empty(joints)
+    for q in range(joints):
+        lq = lf[q]
+        rq = lq + 1
+        vertex[q] = fe[lq]
+        turn[q] = math.atan2(cross[q], dot[q])
+        # Where the left face's line crosses the right one's (the midpoint where they are
+        # parallel, which a vertex's minimum turn rules out).
+        denom = ux[lq] * uy[rq] - uy[lq] * ux[rq]
+        parallel = abs(denom) < 1e-12
+        s = ((cx[rq] - cx[lq]) * uy[rq] - (cy[rq] - cy[lq]) * ux[rq]) / (1.0 if parallel else denom)
+        if parallel:
+            s = 0.0
+        vx[q] = cx[lq] + s * ux[lq]
+        vy[q] = cy[lq] + s * uy[lq]
+    return vertex, turn, vx, vy, ending, starting
 
 
 def _code(

@@ -329,7 +329,8 @@ def test_an_option_out_of_range_is_a_config_error_naming_it(
 def test_the_host_builds_it_by_name_and_it_declares_deterministic() -> None:
     host = PluginHost()
     built = host.build("view_encoder", "singular-points", {"angle_min_deg": 40.0}, CONTEXT)
-    assert isinstance(built, SingularPoints) and built.options.angle_min_deg == 40.0
+    encoder = getattr(built, "component", built)  # out of the guard the host wraps it in
+    assert isinstance(encoder, SingularPoints) and encoder.options.angle_min_deg == 40.0
     impl = host.implementation("view_encoder", "singular-points")
     assert impl.capabilities == frozenset({"deterministic"})
 
