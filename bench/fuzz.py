@@ -388,6 +388,9 @@ SET_KEYS = (
     "view_encoder.keep",
     "view_encoder.bins",
     "loop_filters.supervisor.max_calls_per_search",
+    "replay.max_range",
+    "replay.flaser_convention",
+    "replay.scan_topic",
 )
 """The keys a ``--set`` case sets: every key of the base config, and options of the
 alternative plugins."""
@@ -449,8 +452,30 @@ def run_config(case: Case, folder: Path) -> None:
 
     path = folder / case.target if case.target else None
     config = load_config(path, case.overrides)
+    default = load_config().data
+    if any(config.data[t] != default[t] for t in ("recorded", "replay")):
+        _replay_config(config, folder)
     run = LearnRun(_short(config), folder / "out", progress=False)
     run.run()
+
+
+def _replay_config(config: Any, folder: Path) -> None:
+    """A replay of ``carmen``'s sample log with the ``[recorded]`` and ``[replay]`` tables of
+    ``config`` (those only ``viewatlas replay`` reads)."""
+    from viewatlas.runs.replay import ReplayRun
+    from viewatlas_plugins.carmen import CarmenLog
+    from viewatlas_plugins.rosbag import RosBag
+
+    logs = folder / "out" / "logs"
+    logs.mkdir(parents=True)
+    uses_bag = config.selected("replay") == ["rosbag"]
+    log = RosBag.write_sample(logs) if uses_bag else CarmenLog.write_sample(logs)
+    quiet = config.with_values({"observers.use": []}, "fuzz")
+    run = ReplayRun(quiet, log, folder / "out" / "replay", progress=False)
+    with contextlib.redirect_stderr(io.StringIO()):
+        run.read_log()
+        run.prepare()
+        run.learn()
 
 
 # -- models ----------------------------------------------------------------------------------

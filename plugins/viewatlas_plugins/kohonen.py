@@ -333,7 +333,8 @@ class Kohonen:
             pairs: the training pairs (not changed).
 
         Raises:
-            ValueError: ``pairs`` is empty or no pair has a matched object.
+            ValueError: ``pairs`` is empty.
+            UserError: no pair has a matched object (views without returns, say).
         """
         if len(pairs) == 0:
             raise ValueError(f"{_WHERE}: train() needs at least one command pair.")
@@ -345,7 +346,11 @@ class Kohonen:
         prepared = [(_Objects(p.before, self), p.command, _Objects(p.after, self)) for p in pairs]
         samples = self._samples(prepared, rematch=False)
         if samples[0].size == 0:
-            raise ValueError(f"{_WHERE}: no object of any training pair could be matched.")
+            raise UserError(
+                f"{_WHERE}: no singular point of any training pair could be matched, so there is "
+                "nothing to learn from; do the views hold any returns (the sensor's or the log's "
+                "max_range)?"
+            )
         self._fit(*samples)
         self.version += 1
         samples = self._samples(prepared, rematch=True)

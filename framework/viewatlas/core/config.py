@@ -38,6 +38,7 @@ from viewatlas.core.slot_tables import SET_SOURCE as SET_SOURCE
 from viewatlas.core.slots import MULTI_SLOTS, SLOT_SPECS, SLOTS
 from viewatlas.core.validation import (
     FINITE,
+    Fraction,
     NonNegative,
     PositiveOption,
     first_rule_broken,
@@ -350,8 +351,20 @@ class _DriverRules(_Rules):
     steps: Annotated[int, integer(0)]
 
 
+class _RecordedRules(_Rules):
+    limit_quantile: Fraction
+    limit_margin: PositiveOption
+    min_turn_deg: NonNegative
+    min_move: NonNegative
+    held_out_every: Annotated[int, integer(0)]
+    lap_scans: Annotated[int, integer(1)]
+    match_distance: NonNegative
+    match_heading_deg: NonNegative
+    revisit_gap: Annotated[int, integer(0)]
+
+
 class _TrainingRules(_Rules):
-    pairs: Annotated[int, integer(0, MAX_TRAINING_PAIRS)]
+    pairs: Annotated[int, integer(1, MAX_TRAINING_PAIRS)]
     held_out: Annotated[int, integer(0, MAX_TRAINING_PAIRS)]
 
 
@@ -379,6 +392,7 @@ _FrameworkRules: type[BaseModel] = create_model(
     compass=(_CompassRules, ...),
     driver=(_DriverRules, ...),
     training=(_TrainingRules, ...),
+    recorded=(_RecordedRules, ...),
     **{s.name: (_ManyUse if s.many else _OneUse, ...) for s in SLOT_SPECS},  # type: ignore[call-overload]
 )
 

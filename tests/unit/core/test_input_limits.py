@@ -119,7 +119,10 @@ def test_a_png_world_claiming_huge_dimensions_is_refused_before_decoding(tmp_pat
         ("seed=" + "9" * 5000, "integer too long"),
         ("seed=" + "[" * 3000 + "]" * 3000, "more than 32 deep"),
         ("seed=123456789012345678", "has 18 digits"),
-        ("training.pairs=-5", "'training.pairs' given with --set must be an integer from 0"),
+        ("training.pairs=-5", "'training.pairs' given with --set must be an integer from 1"),
+        ("training.pairs=0", "'training.pairs' given with --set must be an integer from 1"),
+        ("recorded.limit_quantile=2", "'recorded.limit_quantile' given with --set must be in"),
+        ("recorded.lap_scans=0", "'recorded.lap_scans' given with --set must be an integer"),
         ("training.held_out=100000000", "must be an integer from 0 to 1000000"),
     ],
 )
