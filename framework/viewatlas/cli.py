@@ -200,7 +200,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar, print only errors")
 
     p = sub.add_parser("check-plugin", help="run the conformance kit on a plugin")
-    p.add_argument("name", help="a registered name (e.g. range1d, or sensor:range1d)")
+    p.add_argument(
+        "name",
+        help="a registered name (e.g. range1d, or sensor:range1d), or an importable plugin module",
+    )
+
+    p = sub.add_parser(
+        "new-plugin", help="write a plugin package for a slot that passes the kit as written"
+    )
+    p.add_argument("slot", metavar="SLOT", help="sensor, view_encoder, heavy_change, ...")
+    p.add_argument("name", metavar="NAME", help="the name it registers, e.g. my-sonar")
+    p.add_argument("--dir", type=Path, metavar="D", help="the package folder (viewatlas-NAME)")
     return parser
 
 
@@ -247,6 +257,7 @@ def _dispatch(args: argparse.Namespace, out: TextIO) -> int:
         "replay": _cmd_replay,
         "sweep": _cmd_sweep,
         "check-plugin": _cmd_check_plugin,
+        "new-plugin": _cmd_new_plugin,
     }
     return handlers[args.command](args, out)
 
@@ -255,6 +266,22 @@ def _cmd_check_plugin(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.testing import run_cli
 
     return run_cli(args.name, out)
+
+
+def _cmd_new_plugin(args: argparse.Namespace, out: TextIO) -> int:
+    from viewatlas.testing.scaffold import PluginNames, new_plugin, select_hint
+
+    written = new_plugin(args.slot, args.name, args.dir)
+    folder = written[0].parent
+    names = PluginNames(args.name)
+    for path in written:
+        out.write(f"wrote {path}\n")
+    out.write(
+        f"next: pip install {folder}; viewatlas check-plugin {args.name}; "
+        f"viewatlas learn {select_hint(args.slot, args.name)}\n"
+        f"or, without installing: PYTHONPATH={folder} viewatlas check-plugin {names.module}\n"
+    )
+    return 0
 
 
 def _cmd_plugins(args: argparse.Namespace, out: TextIO) -> int:

@@ -80,7 +80,8 @@ def parametrize_with_checks(
     Args:
         plugins: plugin objects (modules) or names of registered implementations or plugins.
         expected_failures: ``{check name or test id: reason}`` (or a function of the plugin
-            giving one); each becomes a strict ``xfail`` mark with the reason.
+            giving one); each becomes a strict ``xfail`` mark with the reason. A key that
+            names no check of the plugins is a ``ValueError`` giving the nearest.
         host: where names are looked up; a fresh :class:`~viewatlas.host.PluginHost` when
             ``None``.
         world: the world the kit's samples are made in; the paper world when ``None``.
@@ -100,13 +101,18 @@ def parametrize_with_checks(
 
         host = PluginHost()
     params = []
+    everything: list[PlannedCheck] = []
     for plugin in plugins:
         target = resolve_plugin(plugin, host)
         if callable(expected_failures):
             expected: Mapping[str, str] = expected_failures(target)
         else:
             expected = expected_failures or {}
-        for planned in plan_checks(target):
+        planned_checks = plan_checks(target)
+        everything += planned_checks
+        if callable(expected_failures):
+            _check_expected(expected, planned_checks, f"plugin {target.name!r}")
+        for planned in planned_checks:
             marks = []
             if planned.skip is not None:
                 marks.append(pytest.mark.skip(reason=planned.skip))
@@ -118,8 +124,31 @@ def parametrize_with_checks(
                     plugin, PluginCheck(planned, target, world, kits), id=planned.id, marks=marks
                 )
             )
+    if expected_failures is not None and not callable(expected_failures):
+        _check_expected(expected_failures, everything, "the plugins given")
     decorator: Callable[[_F], _F] = pytest.mark.parametrize("plugin, check", params)
     return decorator
+
+
+def _check_expected(expected: Mapping[str, str], planned: list[PlannedCheck], plugin: str) -> None:
+    """Refuse an ``expected_failures`` key that names no check of the plugin (a misspelt one
+    would silently leave the failure it meant unexpected).
+
+    Raises:
+        ValueError: a key is neither a check's name nor a test id; the message gives the
+            nearest.
+    """
+    from rapidfuzz import process
+
+    known = sorted({p.name for p in planned} | {p.id for p in planned})
+    for key in expected:
+        if key not in known:
+            best = process.extractOne(key, known)
+            hint = f"; did you mean {best[0]!r}?" if best is not None else "."
+            raise ValueError(
+                f"expected_failures names {key!r}, which is neither a check nor a test id of "
+                f"{plugin}{hint}"
+            )
 
 
 __all__ = ["ExpectedFailures", "PluginCheck", "parametrize_with_checks"]

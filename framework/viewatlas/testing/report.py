@@ -9,8 +9,12 @@ skipped, with the reason.
 from __future__ import annotations
 
 import functools
+import importlib
+import importlib.util
+import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING, Literal, TextIO
 
 from viewatlas.core.errors import PluginError
@@ -144,7 +148,9 @@ def resolve_plugin(obj_or_name: object, host: PluginHost | None = None) -> Plugi
 
     A name is looked up in ``host`` (a fresh :class:`~viewatlas.host.PluginHost` of the
     installed entry points when ``None``): ``"slot:name"`` or a bare implementation name
-    (``"range1d"``), whose registering plugin is checked; or a plugin's own name.
+    (``"range1d"``), whose registering plugin is checked; a plugin's own name; or the dotted
+    name of an importable module with ``viewatlas_*`` hooks, not installed as an entry point
+    (``"viewatlas_my_sonar"``, with its folder on ``sys.path``).
 
     Raises:
         PluginError: no implementation or plugin has that name, or a bare name is registered
@@ -167,10 +173,36 @@ def resolve_plugin(obj_or_name: object, host: PluginHost | None = None) -> Plugi
             f"{impl.slot} {impl.name!r} comes from {plugin_name!r}, which is not a loaded "
             f"plugin module; check the plugin object with check_plugin(module) instead."
         )
+    module = _plugin_module(name)
+    if module is not None:  # a plugin module not installed as an entry point
+        return PluginTarget(name, module)
     names = sorted(
         {i.name for slot in SLOTS for i in host.registry(slot)} | {p.name for p in host.plugins}
     )
     raise PluginError(unknown_name_message("plugin or implementation", name, names))
+
+
+def _plugin_module(name: str) -> ModuleType | None:
+    """The module ``name`` when it can be imported and has a ``viewatlas_*`` hook, else
+    ``None``; a module that fails to import is the plugin's error, named as such.
+
+    Raises:
+        PluginError: the module exists but raises when imported.
+    """
+    if not re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", name):
+        return None
+    try:
+        if importlib.util.find_spec(name) is None:
+            return None
+        module = importlib.import_module(name)
+    except ModuleNotFoundError:
+        return None
+    except Exception as exc:  # any failure to import is the plugin's, named as such
+        raise PluginError(
+            f"plugin module {name!r} failed to import: {type(exc).__name__}: {exc}"
+        ) from None
+    hooks = [attr for attr in vars(module) if attr.startswith("viewatlas_")]
+    return module if hooks else None
 
 
 def _find_implementation(host: PluginHost, name: str) -> Implementation | None:
