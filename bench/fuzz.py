@@ -388,6 +388,8 @@ SET_KEYS = (
     "view_encoder.keep",
     "view_encoder.bins",
     "loop_filters.supervisor.max_calls_per_search",
+    "observers.images.dpi",
+    "observers.images.beams",
     "replay.max_range",
     "replay.flaser_convention",
     "replay.scan_topic",
@@ -456,7 +458,11 @@ def run_config(case: Case, folder: Path) -> None:
     if any(config.data[t] != default[t] for t in ("recorded", "replay")):
         _replay_config(config, folder)
     run = LearnRun(_short(config), folder / "out", progress=False)
-    run.run()
+    # drawing takes seconds: only a case that changes the observers' table draws
+    draws = config.data["observers"] != default["observers"]
+    for name, stage in run.stages():
+        if name != "images" or draws:
+            stage()
 
 
 def _replay_config(config: Any, folder: Path) -> None:

@@ -27,8 +27,9 @@ from numpy.typing import NDArray
 
 from viewatlas.core.atomic import atomic_path
 from viewatlas.core.hookspecs import hookimpl
+from viewatlas.core.limits import MAX_DPI
 from viewatlas.core.registry import Registry
-from viewatlas.core.validation import FlagOption, rule, validate_options
+from viewatlas.core.validation import FlagOption, at_most, rule, validate_options
 from viewatlas.world.events import StepDone, ViewSensed
 from viewatlas.world.pose import Pose
 
@@ -57,7 +58,7 @@ class ImagesOptions:
         trajectory: whether the supervisor's view draws the trajectory driven.
     """
 
-    dpi: Annotated[int, _DPI] = 120
+    dpi: Annotated[int, at_most(MAX_DPI), _DPI] = 120
     beams: FlagOption = True
     trajectory: FlagOption = True
 

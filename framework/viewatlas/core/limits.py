@@ -61,6 +61,10 @@ MAX_IMAGE_SIDE = 8192
 MAX_IMAGE_PIXELS = 4096 * 4096
 """The most pixels of an image read or rendered (supersampled pixels for the camera)."""
 
+MAX_DPI = 600
+"""The highest resolution of the images a run draws, dots per inch (a figure of 8 inches is
+then 4800 pixels a side)."""
+
 MAX_BEAMS = 100_000
 """The most beams of a view: a sensor's ``beams``, the readings of one scan of a log."""
 
@@ -146,6 +150,7 @@ def check_size(size: int, limit: int, what: str, error: type[_E]) -> None:
 
 __all__ = [
     "MAX_BEAMS",
+    "MAX_DPI",
     "MAX_IMAGE_PIXELS",
     "MAX_IMAGE_SIDE",
     "MAX_MAGNITUDE",
