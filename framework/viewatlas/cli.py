@@ -178,7 +178,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="a reference trajectory (index timestamp x y theta [kind] per line) for the scans",
     )
-    p.add_argument("--out", type=Path, default=Path("runs/replay"), metavar="DIR")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the killed replay of LOG in DIR from its checkpoint",
+    )
+    p.add_argument("--out", type=Path, metavar="DIR", help="default: runs/replay, or --resume DIR")
     p.add_argument(
         "--quiet", action="store_true", help="no progress bar, print only errors and notes"
     )
@@ -666,9 +672,10 @@ def _cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     run = ReplayRun(
         config,
         log,
-        args.out,
+        args.out or args.resume or Path("runs/replay"),
         skip_bad=args.skip_bad,
         reference=args.reference,
+        resume=args.resume,
         progress=not args.quiet,
         command=["viewatlas", *args.argv],
     )

@@ -137,3 +137,61 @@ def test_the_folder_module_examples_hold() -> None:
 
     result = doctest.testmod(folders)
     assert result.attempted and not result.failed
+
+
+CUT = Path(__file__).resolve().parents[1] / "data" / "intel-raw-cut.clf.gz"
+REPLAY = [
+    str(CUT),
+    "--reference",
+    str(CUT.with_name("intel-raw-cut.reference.txt")),
+    "--quiet",
+    "--set",
+    "recorded.checkpoint_scans=300",
+]
+
+
+def replayed(folder: Path) -> dict[str, object]:
+    """What a finished replay left: its files, model, statistics, candidates and report."""
+    report = json.loads((folder / "report.json").read_text())
+    for key in ("stage_seconds", "scans_per_second"):
+        report.pop(key)
+    return {
+        "files": sorted(p.name for p in folder.iterdir()),
+        **{name: (folder / name).read_bytes() for name in (MODEL_FILE, "stats.csv")},
+        "closures": (folder / "closures.csv").read_bytes(),
+        "report": report,
+    }
+
+
+def test_a_replay_killed_after_a_checkpoint_resumes_to_the_uninterrupted_replay(
+    tmp_path: Path,
+) -> None:
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    assert main(["replay", *REPLAY, "--out", str(whole)]) == 0
+
+    def scans_checkpointed() -> int:
+        try:
+            return int(load_model(killed / CHECKPOINT_FILE).run["steps"])
+        except Exception:  # not written yet
+            return 0
+
+    argv = [sys.executable, "-m", "viewatlas.cli", "replay", *REPLAY, "--out", str(killed)]
+    run = subprocess.Popen(argv, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while scans_checkpointed() < 600:
+            assert run.poll() is None and time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(run.pid, signal.SIGKILL)
+    finally:
+        run.wait()
+    assert main(["replay", str(CUT), "--resume", str(killed), "--quiet"]) == 0
+    assert replayed(killed) == replayed(whole)
+
+
+def test_resuming_a_replay_of_another_log_is_one_sentence(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["learn", "--out", str(tmp_path), "--laps", "1", *FAST]) == 0
+    assert main(["replay", str(CUT), "--resume", str(tmp_path), "--quiet"]) == 2
+    assert "not a replay's" in capsys.readouterr().err

@@ -358,6 +358,7 @@ class _RecordedRules(_Rules):
     min_move: NonNegative
     held_out_every: Annotated[int, integer(0)]
     lap_scans: Annotated[int, integer(1)]
+    checkpoint_scans: Annotated[int, integer(1)]
     match_distance: NonNegative
     match_heading_deg: NonNegative
     revisit_gap: Annotated[int, integer(0)]

@@ -8,6 +8,7 @@ nothing is ever written over it.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,6 +104,14 @@ def load_model(path: Path | str) -> Model:
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"model file {path} is incomplete: missing {exc}.") from None
+
+
+def promote_checkpoint(folder: Path) -> Path:
+    """Make ``folder``'s ``checkpoint.json`` its ``model.json`` by one rename (a reader sees
+    the old model or the new one); return the model's path."""
+    model = folder / MODEL_FILE
+    os.replace(folder / CHECKPOINT_FILE, model)
+    return model
 
 
 def latest_model(path: Path | str) -> tuple[Model, Path]:

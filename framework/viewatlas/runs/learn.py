@@ -20,7 +20,6 @@ was resumed from untouched.
 
 from __future__ import annotations
 
-import os
 import time
 import tomllib
 from collections.abc import Sequence
@@ -53,6 +52,7 @@ from viewatlas.learning.model import (
     Model,
     ModelError,
     latest_model,
+    promote_checkpoint,
     save_model,
 )
 from viewatlas.learning.statistics import LapStatistics
@@ -454,9 +454,7 @@ class LearnRun(Job):
     def finish(self) -> list[Path]:
         """Everything else is written: the last checkpoint becomes ``model.json`` (one
         rename, so a reader sees the old model or the new one)."""
-        model = self.out_dir / MODEL_FILE
-        os.replace(self.out_dir / CHECKPOINT_FILE, model)
-        return [model]
+        return [promote_checkpoint(self.out_dir)]
 
     def draw(self) -> list[Path]:
         """Stage "images": ``stats.png`` and the observers' files (a progress bar when it

@@ -16,6 +16,15 @@ are the log's own: ``recorded.limit_quantile`` of its turns and moves, times
 (every ``recorded.held_out_every``-th one held out to measure it); (3) learn VIEWS and ATLAS
 over the flow; (4) write the model, the statistics, ``replay.png`` and ``report.json``.
 
+**Checkpoints.** As ``learn`` does, a replay writes ``checkpoint.json`` (a model with the
+statistics and the judged events so far) at the end of training and then every
+``recorded.checkpoint_scans`` scans (or :data:`~viewatlas.runs.learn.CHECKPOINT_SECONDS`), and
+renames the last one onto ``model.json`` when everything else is written.
+``viewatlas replay LOG --resume DIR`` continues a killed replay from its checkpoint: the log
+is read and encoded again (both are deterministic), the memory is restored rather than
+trained, and the scans after the checkpoint are learnt, to the outputs of an uninterrupted
+replay.
+
 **Reference.** The poses come from a ``--reference`` file (:mod:`viewatlas.truth.reference`) if
 one is given, else from the log's scans. Without any (a bag without a reference topic), the run
 learns and writes everything but the ground-truth figures, which ``report.json`` gives as
@@ -27,7 +36,8 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,9 +46,9 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.core.config import Config
+from viewatlas.core.config import Config, config_over_defaults
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair
-from viewatlas.core.errors import LogError
+from viewatlas.core.errors import ConfigError, LogError
 from viewatlas.core.geometry import compose, same_place
 from viewatlas.drawing import (
     atlas_figure,
@@ -51,10 +61,17 @@ from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.events import Localised, LoopClosed, NeighbourhoodsMerged
 from viewatlas.learning.geography import GEOGRAPHY_KEY, Geography
 from viewatlas.learning.learner import Learner, LearnerOptions
-from viewatlas.learning.model import MODEL_FILE, save_model
+from viewatlas.learning.model import (
+    CHECKPOINT_FILE,
+    Model,
+    ModelError,
+    latest_model,
+    promote_checkpoint,
+    save_model,
+)
 from viewatlas.learning.statistics import LapStatistics
 from viewatlas.runs.job import Job, Stage
-from viewatlas.runs.learn import build_components
+from viewatlas.runs.learn import CHECKPOINT_SECONDS, build_components
 from viewatlas.runs.runinfo import describe_plugins
 from viewatlas.runs.training import memory_error
 from viewatlas.truth.closures import ClosureLog
@@ -196,6 +213,25 @@ class ReplayTruth(EventJudge):
             known = bool(steps) and bool(self._near(self.poses[[step]], self.poses[steps]).any())
         self.recalled[step] = known
 
+    def state(self) -> dict[str, Any]:
+        """The judged events so far, for a checkpoint (steps, ids and verdicts: no pose)."""
+        return {
+            "closures": [list(c) for c in self.closures],
+            "merges": [list(m) for m in self.merges],
+            "recalled": [[step, known] for step, known in self.recalled.items()],
+            "unjudged_closures": [list(c) for c in self.unjudged_closures],
+            "unjudged_merges": [list(m) for m in self.unjudged_merges],
+        }
+
+    def load_state(self, state: Mapping[str, Any], learner: Learner) -> None:
+        """Restore :meth:`state`, and the RVs and neighbourhoods of ``learner``'s atlas."""
+        self.adopt(learner)
+        self.closures = [(int(a), int(b), bool(c)) for a, b, c in state["closures"]]
+        self.merges = [(int(a), int(b), bool(c)) for a, b, c in state["merges"]]
+        self.recalled = {int(step): bool(known) for step, known in state["recalled"]}
+        self.unjudged_closures = [(int(a), int(b)) for a, b in state["unjudged_closures"]]
+        self.unjudged_merges = [(int(a), int(b)) for a, b in state["unjudged_merges"]]
+
     def extent_p90(self, atlas: Atlas) -> float | None:
         """The 0.9 quantile over the neighbourhoods of ``atlas`` of their extent: the largest
         distance between the reference positions of two of their RVs (0 for one RV; RVs of
@@ -245,6 +281,9 @@ class ReplayRun(Job):
         skip_bad: skip malformed lines or messages instead of stopping.
         reference: a reference trajectory file (:mod:`viewatlas.truth.reference`) whose poses
             replace those the log carries.
+        resume: a replay's run folder (its ``checkpoint.json`` or ``model.json``, whichever
+            has gone further) to continue, or ``None``. The reference file and ``skip_bad``
+            of the replay resumed apply unless given again.
         progress: show progress bars.
         command: the command line, recorded in ``run.json``.
     """
@@ -257,11 +296,21 @@ class ReplayRun(Job):
         *,
         skip_bad: bool = False,
         reference: Path | None = None,
+        resume: Path | None = None,
         progress: bool = True,
         command: Sequence[str] = (),
     ) -> None:
+        self.model: Model | None = None
+        if resume is not None:
+            self.model = latest_model(resume)[0]
+            config = _resumed_config(self.model, log)
+            # read the log as the checkpoint's replay read it
+            recorded = self.model.run.get("reference")
+            reference = Path(recorded) if reference is None and recorded else reference
+            skip_bad = skip_bad or bool(self.model.run.get("skip_bad"))
         super().__init__(config, out_dir, progress=progress, command=command)
         self.log = log
+        self.skip_bad = skip_bad
         self.reference = reference
         self.format = config.selected("replay")[0]
         table = config.plugin_table("replay", self.format)
@@ -274,6 +323,9 @@ class ReplayRun(Job):
         self.memory_figures: dict[str, Any] = {}
         self.reference_info: dict[str, Any] | None = None
         """``report.json``'s ``reference``: where the poses came from; ``None`` without any."""
+        self.learner_checkpointed = 0  # the scan of the last checkpoint
+        self.scans_learnt = 0
+        self.checkpointed_at = time.perf_counter()
 
     def read(self) -> list[Scan]:
         """Read every scan of the log, once.
@@ -343,35 +395,72 @@ class ReplayRun(Job):
         encode = components.encoder.encode
         scans = tqdm(self.scans, unit="scan", desc="encoding", disable=not self.progress)
         self.codes = [encode(s.view) for s in scans]
-        with tqdm(total=1, unit="fit", desc="training", disable=not self.progress) as bar:
-            self._train(self.codes, self.commands, int(recorded["held_out_every"]))
-            bar.update(1)
+        if self.model is None:  # a resumed replay restores its memory instead
+            with tqdm(total=1, unit="fit", desc="training", disable=not self.progress) as bar:
+                self._train(self.codes, self.commands, int(recorded["held_out_every"]))
+                bar.update(1)
         options = LearnerOptions(**self.config.data["learner"])
         self.learner = components.make_learner(options)
-        self.truth.connect(self.learner)
         known = bool(self.truth.known.any())
         self.closure_log = ClosureLog(
             self.truth.same_place if known else None,
             self.truth.revisit if known else None,
             options.closure_min_matches,
         )
-        self.closure_log.connect(self.learner)
         self.statistics = LapStatistics()
+        if self.model is not None:
+            self._restore(self.model)
+        self.truth.connect(self.learner)
+        self.closure_log.connect(self.learner)
         self.statistics.connect(self.learner)
+        if self.model is None:
+            self.learner.start(self.scans[0].view)
+            self.save_checkpoint()
+
+    def _restore(self, model: Model) -> None:
+        """Continue from a checkpoint: the memory, the learner, the statistics, the judged
+        events and the tested candidates as they were."""
+        try:
+            self.components.memory.load_state(model.memory)
+            self.learner.load_state(model.learner)
+            self.memory_figures = dict(model.run["memory"])
+            self.statistics = LapStatistics.from_dict(model.run["statistics"])
+            self.truth.load_state(model.run["truth"], self.learner)
+            self.closure_log.load_state(model.run["closures"], self.learner)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"the replay to resume is incomplete or corrupt: {exc}.") from None
+        self.learner_checkpointed = self.learner.step
+        if not 0 <= self.learner.step < len(self.scans):
+            raise ModelError(
+                f"the replay to resume has learnt {self.learner.step} scans; {self.log} has "
+                f"{len(self.scans)}."
+            )
 
     def learn(self) -> None:
-        """Stage "learning": every scan's code and command through the learner."""
+        """Stage "learning": every scan's code and command through the learner (from the
+        checkpoint's scan on, when resuming), with a checkpoint about every
+        ``recorded.checkpoint_scans`` scans."""
         lap = int(self.config.data["recorded"]["lap_scans"])
-        self.learner.start(self.scans[0].view)
+        every = int(self.config.data["recorded"]["checkpoint_scans"])
+        done = self.learner.step
+        self.scans_learnt = len(self.scans) - 1 - done  # by this run: fewer when resumed
         with tqdm(
-            total=len(self.scans) - 1, unit="scan", desc="learning", disable=not self.progress
+            total=len(self.scans) - 1,
+            initial=done,
+            unit="scan",
+            desc="learning",
+            disable=not self.progress,
         ) as bar:
             # The codes of the memory's training serve the learner too: each scan is encoded once.
-            pairs = zip(self.codes[1:], self.commands, strict=True)
-            for k, (code, command) in enumerate(pairs, 1):
-                self.learner.process_code(command, code)
+            for k in range(done + 1, len(self.scans)):
+                self.learner.process_code(self.commands[k - 1], self.codes[k])
                 if k % lap == 0:
                     self.statistics.end_lap()
+                    if (
+                        k - self.learner_checkpointed >= every
+                        or time.perf_counter() - self.checkpointed_at > CHECKPOINT_SECONDS
+                    ):
+                        self.save_checkpoint()
                 bar.update(1)
         self.statistics.finish()
 
@@ -463,7 +552,7 @@ class ReplayRun(Job):
         report.update(self.memory_figures)
         report.update(self.log_checks)
         learning = self.stage_seconds.get("learning")
-        report["scans_per_second"] = (len(self.scans) - 1) / learning if learning else None
+        report["scans_per_second"] = self.scans_learnt / learning if learning else None
         report["plugins"] = {slot: ",".join(n) for slot, n in self.components.names.items()}
         report["plugins"]["replay"] = self.format
         return report
@@ -476,21 +565,43 @@ class ReplayRun(Job):
         """Every plugin used, per slot, with its distribution and version."""
         return describe_plugins(self.host, {**self.components.names, "replay": [self.format]})
 
-    def write_learnt(self) -> list[Path]:
-        """Stage "writing": the model, ``stats.csv`` and ``closures.csv``."""
-        atlas = self.learner.atlas
-        run = {"steps": self.learner.step, "log": str(self.log), "memory": self.memory_figures}
-        geography = Geography.automatic(atlas, self.config.seed)
-        extra = {GEOGRAPHY_KEY: geography.to_dict()}
+    def save_checkpoint(self, *, last: bool = False) -> Path:
+        """Write the state so far to ``checkpoint.json`` atomically; with ``last``, T's
+        regions too (the checkpoint then becomes ``model.json`` in :meth:`finish`)."""
+        run = {
+            "steps": self.learner.step,
+            "log": str(self.log),
+            "reference": None if self.reference is None else str(self.reference),
+            "skip_bad": self.skip_bad,
+            "memory": self.memory_figures,
+            "statistics": self.statistics.to_dict(),
+            "truth": self.truth.state(),
+            "closures": self.closure_log.state(),
+        }
+        extra: dict[str, Any] = {}
+        if last:
+            geography = Geography.automatic(self.learner.atlas, self.config.seed)
+            extra = {GEOGRAPHY_KEY: geography.to_dict()}
         model = self.components.model(
             self.learner, self.config, self.host, self.plugins(), run, extra
         )
+        self.learner_checkpointed = self.learner.step
+        self.checkpointed_at = time.perf_counter()
+        return save_model(self.out_dir / CHECKPOINT_FILE, model)
+
+    def write_learnt(self) -> list[Path]:
+        """Stage "writing": the last checkpoint (the model), ``stats.csv`` and
+        ``closures.csv``."""
+        self.save_checkpoint(last=True)
         out = self.out_dir
         return [
-            save_model(out / MODEL_FILE, model),
             self.statistics.write_csv(out / "stats.csv"),
             self.closure_log.write_csv(out / "closures.csv"),
         ]
+
+    def finish(self) -> list[Path]:
+        """Everything else is written: the last checkpoint becomes ``model.json``."""
+        return [promote_checkpoint(self.out_dir)]
 
     def draw(self) -> list[Path]:
         """Stage "images": ``stats.png``, ``replay.png``, ``atlas.png``, ``range.png`` and
@@ -552,3 +663,22 @@ class ReplayRun(Job):
         if pr is not None:
             written.append(pr)
         return written
+
+
+def _resumed_config(model: Model, log: Path) -> Config:
+    """The configuration a replay's checkpoint was learnt with, for ``--resume``.
+
+    Raises:
+        ModelError: the model is no replay's, or a replay of another log.
+    """
+    recorded = model.run.get("log")
+    if not isinstance(recorded, str):
+        raise ModelError("the model to resume is not a replay's (it records no log).")
+    if Path(recorded).name != log.name:
+        raise ModelError(f"the replay to resume was of {Path(recorded).name}, not {log.name}.")
+    try:
+        return config_over_defaults(model.config, "the model's config")
+    except ConfigError as exc:
+        raise ModelError(
+            f"the replay to resume has a configuration this viewatlas cannot read: {exc}"
+        ) from None

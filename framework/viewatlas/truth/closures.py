@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -71,6 +71,46 @@ class ClosureLog:
         """Listen to the learner's ``closure_tested`` and ``view_added`` signals."""
         learner.closure_tested.connect(self.rows.append)
         learner.view_added.connect(lambda e: self.rv_step.__setitem__(e.view, e.step))
+
+    def state(self) -> dict[str, Any]:
+        """The candidates tested so far, for a checkpoint (steps, ids and figures: no pose);
+        ``residual`` is ``None`` where it is ``inf``."""
+        return {
+            "rows": [
+                [
+                    r.step,
+                    r.view,
+                    r.neighbourhood,
+                    r.score,
+                    r.reachable,
+                    r.eligible,
+                    r.matched,
+                    r.residual if math.isfinite(r.residual) else None,
+                    r.accepted,
+                ]
+                for r in self.rows
+            ]
+        }
+
+    def load_state(self, state: Mapping[str, Any], learner: Learner) -> None:
+        """Restore :meth:`state`, and the step of each RV from ``learner``'s atlas."""
+        self.rows = []
+        for step, view, owner, score, reachable, eligible, matched, residual, ok in state["rows"]:
+            residual = math.inf if residual is None else float(residual)
+            self.rows.append(
+                ClosureTested(
+                    int(step),
+                    int(view),
+                    int(owner),
+                    float(score),
+                    bool(reachable),
+                    bool(eligible),
+                    int(matched),
+                    residual,
+                    bool(ok),
+                )
+            )
+        self.rv_step.update(enumerate(learner.atlas.views.steps.tolist()))
 
     def correct(self) -> list[bool | None]:
         """Per row, whether the candidate shows the same place (``None`` without reference)."""

@@ -86,6 +86,14 @@ class EventJudge:
         self.merges.append((event.kept, event.removed, correct))
         self.members[event.kept] = kept + removed
 
+    def adopt(self, learner: Learner) -> None:
+        """Take the RVs and neighbourhoods of a learner restored from a model file."""
+        atlas = learner.atlas
+        for n in atlas:
+            self.members[n.id] = list(n.views)
+            for vid in n.views:
+                self.rv_step[vid] = atlas.views.step_of(vid)
+
     def _on_localised(self, event: Localised) -> None:
         """Subclasses that measure localisation override this."""
 
@@ -106,14 +114,6 @@ class GroundTruth(EventJudge):
     def on_view_sensed(self, event: ViewSensed) -> None:
         """Record the true pose of the view read at ``event.step``."""
         self.poses[event.step] = event.pose
-
-    def adopt(self, learner: Learner) -> None:
-        """Take the RVs and neighbourhoods of a learner restored from a model file."""
-        atlas = learner.atlas
-        for n in atlas:
-            self.members[n.id] = list(n.views)
-            for vid in n.views:
-                self.rv_step[vid] = atlas.views.step_of(vid)
 
     def _on_localised(self, event: Localised) -> None:
         if not self.measuring_localisation:
