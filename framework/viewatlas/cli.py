@@ -446,10 +446,13 @@ def _cmd_world(args: argparse.Namespace, out: TextIO) -> int:
     from viewatlas.world.world import describe_world, load_world
 
     if args.world_command == "random":
+        from viewatlas.core.limits import MAX_OBSTACLES
         from viewatlas.world.worldgen import random_world, write_world
 
-        if args.obstacles < 0 or not args.size > 0:
-            raise UserError("--obstacles must be >= 0 and --size > 0.")
+        if args.seed < 0 or not 0 <= args.obstacles <= MAX_OBSTACLES or not args.size > 0:
+            raise UserError(
+                f"--seed must be >= 0, --obstacles from 0 to {MAX_OBSTACLES} and --size > 0."
+            )
         world = random_world(args.seed, size=args.size, obstacles=args.obstacles)
         header = f"A random world made by `viewatlas world random --seed {args.seed}`."
         path = write_world(world, args.out, header)

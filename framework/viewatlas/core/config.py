@@ -115,6 +115,7 @@ class Config:
         sources = dict(self.sources)
         for key, value in values.items():
             _set_dotted(data, key, value, source, sources)
+        _check_framework_values(data, sources)
         return Config(data, sources)
 
     def to_toml(self) -> str:
@@ -389,6 +390,7 @@ class _ManyUse(_Rules):
 _FrameworkRules: type[BaseModel] = create_model(
     "_FrameworkRules",
     __base__=_Rules,
+    seed=(Annotated[int, integer(0)], ...),
     robot=(_RobotRules, ...),
     compass=(_CompassRules, ...),
     driver=(_DriverRules, ...),

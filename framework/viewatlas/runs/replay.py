@@ -312,7 +312,10 @@ class ReplayRun(Job):
         self.log = log
         self.skip_bad = skip_bad
         self.reference = reference
-        self.format = config.selected("replay")[0]
+        chosen = config.selected("replay")
+        if not chosen:
+            raise ConfigError("no replay is selected: set replay.use to a reader of logs.")
+        self.format = chosen[0]
         table = config.plugin_table("replay", self.format)
         self.source: ReplaySource = self.host.build(
             "replay", self.format, table, ReplayContext(log, skip_bad)

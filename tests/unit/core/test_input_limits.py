@@ -121,6 +121,7 @@ def test_a_png_world_claiming_huge_dimensions_is_refused_before_decoding(tmp_pat
         ("seed=123456789012345678", "has 18 digits"),
         ("training.pairs=-5", "'training.pairs' given with --set must be an integer from 1"),
         ("training.pairs=0", "'training.pairs' given with --set must be an integer from 1"),
+        ("seed=-3", "'seed' given with --set must be an integer >= 0, not -3"),
         ("recorded.limit_quantile=2", "'recorded.limit_quantile' given with --set must be in"),
         ("recorded.lap_scans=0", "'recorded.lap_scans' given with --set must be an integer"),
         ("training.held_out=100000000", "must be an integer from 0 to 1000000"),
@@ -214,3 +215,16 @@ def test_the_command_line_says_one_sentence_for_a_nested_world(tmp_path: Path) -
     )
     assert done.returncode == 2
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+
+
+def test_values_set_in_code_follow_the_same_rules() -> None:
+    with pytest.raises(ConfigError, match=r"'driver.laps' in --laps must be an integer >= 0"):
+        load_config().with_values({"driver.laps": -1}, "--laps")
+
+
+def test_a_replay_with_no_reader_selected_is_one_sentence(tmp_path: Path) -> None:
+    from viewatlas.runs.replay import ReplayRun
+
+    config = load_config(None, ["replay.use="])
+    with pytest.raises(ConfigError, match="no replay is selected"):
+        ReplayRun(config, tmp_path / "log.clf", tmp_path / "out", progress=False)
