@@ -31,7 +31,7 @@ import networkx as nx
 from viewatlas.core.errors import UserError
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.espp import BorderTables, Route, espp_baseline
-from viewatlas.learning.model import Model, ModelError
+from viewatlas.learning.model import CORRUPT_CONTENT, Model, ModelError
 
 ROOT = "world"
 """The name of T's source: the whole workspace."""
@@ -446,7 +446,7 @@ def gt_model(model: Model, atlas: Atlas | None = None, weight: str = "commands")
     if atlas is None:
         try:
             atlas = Atlas.from_dict(model.learner["atlas"])
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except CORRUPT_CONTENT as exc:
             raise ModelError(f"the model's atlas is incomplete or corrupt: {exc}.") from None
     seed = model.config.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool):
@@ -456,11 +456,11 @@ def gt_model(model: Model, atlas: Atlas | None = None, weight: str = "commands")
     if saved is not None:
         try:
             geography = Geography.from_dict(saved)
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except CORRUPT_CONTENT as exc:
             raise ModelError(f"the model's regions are corrupt: {exc}.") from None
     try:
         return GTModel(atlas, geography, seed, weight)
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
+    except CORRUPT_CONTENT as exc:
         raise ModelError(f"the model's atlas or regions are inconsistent: {exc}.") from None
 
 

@@ -33,6 +33,11 @@ class ModelError(UserError):
     """A model file is missing, corrupt, truncated, or of another format version."""
 
 
+CORRUPT_CONTENT = (KeyError, TypeError, ValueError, IndexError, OverflowError)
+"""What restoring a model's content (an atlas, a memory, a learner's state) raises when the
+file was changed by hand or corrupted: a reader turns each into a :class:`ModelError`."""
+
+
 @dataclass(frozen=True)
 class Model:
     """The content of a model file.

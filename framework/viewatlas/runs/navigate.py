@@ -29,7 +29,7 @@ from viewatlas.core.seeding import rng_for
 from viewatlas.drawing import routes_figure, save_figure
 from viewatlas.learning.geography import GTModel, gt_model
 from viewatlas.learning.learner import LearnerOptions
-from viewatlas.learning.model import Model, ModelError, load_model
+from viewatlas.learning.model import CORRUPT_CONTENT, Model, ModelError, load_model
 from viewatlas.learning.navigation import Navigator, NavigatorOptions
 from viewatlas.runs.job import Job, Stage
 from viewatlas.runs.learn import build_components
@@ -144,12 +144,12 @@ class NavigationRun(Job):
         try:
             components.memory.load_state(self.model.memory)
             options = LearnerOptions(**config.data["learner"])
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except CORRUPT_CONTENT as exc:
             raise ModelError(f"the model's memory or learner options are corrupt: {exc}.") from None
         self.learner = components.make_learner(options)
         try:
             self.learner.load_state(self.model.learner)
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except CORRUPT_CONTENT as exc:
             raise ModelError(f"the model's atlas is incomplete or corrupt: {exc}.") from None
         self.gt: GTModel = gt_model(self.model, self.learner.atlas)
         table = dict(navigation or load_config().data["navigation"])
