@@ -46,9 +46,17 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]
     return outcome(out)
 
 
+# A checkpoint at every lap, however short: these laps take a tenth of a second.
+EVERY_LAP = (
+    "import sys; import viewatlas.runs.learn as learn; learn.CHECKPOINT_MIN_SECONDS = 0.0; "
+    "from viewatlas.cli import main; sys.exit(main(sys.argv[1:]))"
+)
+
+
 def kill_when(out: Path, ready: Callable[[], bool]) -> None:
-    """Start ``learn`` into ``out`` and SIGKILL it as soon as ``ready()`` holds."""
-    argv = [sys.executable, "-m", "viewatlas.cli", "learn", "--out", str(out), *LAPS, *FAST]
+    """Start ``learn`` into ``out`` (a checkpoint every lap) and SIGKILL it as soon as
+    ``ready()`` holds."""
+    argv = [sys.executable, "-c", EVERY_LAP, "learn", "--out", str(out), *LAPS, *FAST]
     run = subprocess.Popen(argv, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120

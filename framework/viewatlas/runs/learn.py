@@ -10,8 +10,9 @@ the paper); (2) the robot is driven and the learner builds VIEWS and ATLAS, with
 statistics of Fig. 3; (3) one extra lap is driven with the atlas frozen, to measure
 localisation; (4) the model, the statistics, the images and the report are written.
 
-A run checkpoints: at the end of training, at every lap and at least every
-:data:`CHECKPOINT_SECONDS` of learning it writes ``checkpoint.json`` (a model file)
+A run checkpoints: at the end of training, at every lap that ends at least
+:data:`CHECKPOINT_MIN_SECONDS` after the last checkpoint, and at least every
+:data:`CHECKPOINT_SECONDS` of learning, it writes ``checkpoint.json`` (a model file)
 atomically, and only when everything else is written does that file become ``model.json``.
 ``--resume`` after a kill at any moment continues from the last checkpoint to the model, the
 ``stats.csv`` and the report an uninterrupted run writes; a run that fails leaves the model it
@@ -69,7 +70,11 @@ LOCALISATION_STEPS = 1000
 
 CHECKPOINT_SECONDS = 30.0
 """The longest stretch of learning between two checkpoints (for drivers without laps, or
-long laps); a checkpoint is also written at every lap."""
+long laps)."""
+
+CHECKPOINT_MIN_SECONDS = 2.0
+"""A lap that ends sooner than this after the last checkpoint writes none: writing one costs
+about 10-20 ms, as much as a tenth of a short lap, and a kill then loses at most this much."""
 
 
 @dataclass(frozen=True)
@@ -307,7 +312,8 @@ class LearnRun(Job):
                         views=len(self.learner.atlas.views),
                         active=len(self.learner.atlas),
                     )
-                if lapped or time.perf_counter() - self.checkpointed_at > CHECKPOINT_SECONDS:
+                since = time.perf_counter() - self.checkpointed_at
+                if since > CHECKPOINT_SECONDS or (lapped and since >= CHECKPOINT_MIN_SECONDS):
                     self.save_checkpoint()
 
             while (command := driver.next_command(self.session.pose)) is not None:
