@@ -67,6 +67,7 @@ from viewatlas.core.contracts import (
     STEP_DOWN,
     STEP_UP,
     Code,
+    CodeSelection,
     ComponentContext,
     HeavyChange,
 )
@@ -697,6 +698,9 @@ class BoundIndex:
     def clear(self) -> None:
         """Forget every indexed code."""
         self.rows: dict[Code, int] = {}
+        self._store_rows: dict[int, tuple[Sequence[Code], NDArray[np.intp]]] = {}
+        """By ``id`` of a :class:`CodeSelection`'s store: the store (kept alive, so that its
+        id is not reused) and the row of each of its positions seen so far."""
         self.core = np.zeros((0, self.core_words), dtype=np.uint64)
         self.any = np.zeros((self.words, 0), dtype=np.uint64)
         """Transposed: one row per word, one column per code (stage 1 reads a few words)."""
@@ -717,7 +721,29 @@ class BoundIndex:
     # -- adding codes --------------------------------------------------------------------------
 
     def lookup(self, codes: Sequence[Code]) -> NDArray[np.intp]:
-        """The rows of ``codes``, indexing those not seen before."""
+        """The rows of ``codes``, indexing those not seen before.
+
+        For a :class:`~viewatlas.core.contracts.CodeSelection` (the learner's candidates) the
+        rows of the store's positions are kept in an array, so that 1e5 candidates cost one
+        gather instead of 1e5 dictionary lookups; its store only grows.
+        """
+        if isinstance(codes, CodeSelection) and len(codes):
+            store, index = codes.store, codes.positions
+            cached = self._store_rows.get(id(store))
+            known = cached[1] if cached is not None and cached[0] is store else None
+            if known is None:
+                known = np.zeros(0, dtype=np.intp)
+            top = int(index.max()) + 1
+            if top > known.shape[0]:
+                fresh = [store[k] for k in range(known.shape[0], top)]
+                known = np.concatenate([known, self._lookup(fresh)])
+                self._store_rows[id(store)] = (store, known)
+            rows: NDArray[np.intp] = known[index]
+            return rows
+        return self._lookup(codes)
+
+    def _lookup(self, codes: Sequence[Code]) -> NDArray[np.intp]:
+        """The rows of ``codes`` by the dictionary, indexing those not seen before."""
         n = len(codes)
         try:
             return np.fromiter(map(self.rows.__getitem__, codes), dtype=np.intp, count=n)

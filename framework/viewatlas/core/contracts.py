@@ -360,6 +360,10 @@ class LoopFilterContext:
 class CodeSelection(Sequence[Code]):
     """Codes picked from a store by index, without copying them (for 1e5 candidates).
 
+    The store only grows: a position always names the same code (VIEWS never reuses an RV
+    id). A plugin may therefore keep per-position work (:attr:`store`, :attr:`positions`)
+    from one call to the next, as long as it keeps the store object itself alive.
+
     Args:
         store: the codes, indexed by RV id.
         index: the positions in ``store`` of the selected codes, in order.
@@ -391,6 +395,16 @@ class CodeSelection(Sequence[Code]):
     def select(self, positions: NDArray[np.intp]) -> CodeSelection:
         """The codes at ``positions`` of this selection."""
         return CodeSelection(self._store, self._index[positions])
+
+    @property
+    def store(self) -> Sequence[Code]:
+        """The store the codes are picked from (append-only)."""
+        return self._store
+
+    @property
+    def positions(self) -> NDArray[np.intp]:
+        """The positions in :attr:`store` of the selected codes, in order."""
+        return self._index
 
 
 @dataclass(frozen=True, slots=True, eq=False)

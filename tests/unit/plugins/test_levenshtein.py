@@ -18,7 +18,13 @@ import numpy as np
 import pytest
 
 from codes import code_of, heavy_change_codes, perturbed_codes
-from viewatlas.core.contracts import Code, CommandLimits, ComponentContext, HeavyChange
+from viewatlas.core.contracts import (
+    Code,
+    CodeSelection,
+    CommandLimits,
+    ComponentContext,
+    HeavyChange,
+)
 from viewatlas.core.errors import ConfigError
 from viewatlas.host import PluginHost
 from viewatlas.testing import check_plugin
@@ -258,6 +264,22 @@ def test_compare_many_indexes_each_code_once() -> None:
     assert len(test.index) == 201
 
 
+def test_compare_many_over_a_growing_store_selection_matches_the_plain_list() -> None:
+    # The learner hands its candidates as a CodeSelection of VIEWS, which only grows: the
+    # index keeps the rows of the store's positions, and must give what a list gives.
+    rng = np.random.default_rng(5)
+    store: list[Code] = [random_code(rng) for _ in range(150)]
+    fast, plain = thc(), thc()
+    for round_ in range(4):
+        positions = np.sort(rng.choice(len(store), size=len(store) // 2, replace=False))
+        selection = CodeSelection(store, positions)
+        query = store[int(rng.integers(len(store)))] if round_ % 2 else random_code(rng)
+        assert fast.compare_many(query, selection) == plain.compare_many(query, list(selection))
+        assert fast.index.lookup(selection).tolist() == fast.index.lookup(list(selection)).tolist()
+        store += [random_code(rng) for _ in range(60)]  # VIEWS grows between searches
+    assert len(fast.index) <= len(store)
+
+
 def test_compare_many_of_few_codes_and_of_none() -> None:
     codes = heavy_change_codes()
     assert thc().compare_many(codes[0], []) == []
@@ -322,6 +344,7 @@ def test_the_plugin_is_registered_with_its_options_and_capability() -> None:
     assert impl.options is LevenshteinOptions
     assert impl.capabilities == frozenset({"symmetric"})
     built = host.build("heavy_change", "levenshtein", {"threshold": 2.5}, CONTEXT)
+    built = built.component  # the host hands it out behind the slot's contract guard
     assert isinstance(built, Levenshtein) and built.threshold == 2.5
     by_attr = host.implementation("heavy_change", "viewatlas_plugins.levenshtein:Levenshtein")
     assert by_attr.options is LevenshteinOptions
