@@ -162,7 +162,7 @@ def tree_mutation(draw: st.DrawFn, doc: Any, tokens: tuple[str, ...]) -> tuple[A
             parent[key] = PLACEHOLDER.format(len(raw))
             raw.append(draw(st.sampled_from(tokens)))
         elif op == "scale" and isinstance(value, int | float) and not isinstance(value, bool):
-            factor = draw(st.sampled_from((-1.0, 0.0, 1e-9, 1e3, 1e9, 1e20, 1e200)))
+            factor = draw(st.sampled_from((0.5, 2.0, 0.9, -1.0, 0.0, 1e-9, 1e3, 1e9, 1e20, 1e200)))
             parent[key] = value * factor if isinstance(value, float) else int(value * factor)
         elif op == "delete":
             del parent[key]
@@ -664,16 +664,16 @@ def bag_case(draw: st.DrawFn) -> Case:
         changes.append((topic, draw(st.integers(0, 19)), name, value))
     recipe = {
         "changes": changes,
-        "drop": draw(st.sampled_from(((), ("odom",), ("scan",), ("truth",)))),
+        "drop": draw(st.sampled_from(((),) * 6 + (("odom",), ("scan",), ("truth",)))),
         "flips": [
             (
                 draw(st.sampled_from(("db3", "yaml"))),
                 draw(st.integers(0, 1 << 16)),
                 draw(st.integers(0, 255)),
             )
-            for _ in range(draw(st.sampled_from((0, 0, 1, 3))))
+            for _ in range(draw(st.sampled_from((0, 0, 0, 0, 0, 1, 3))))
         ],
-        "truncate": draw(st.sampled_from((None, None, None, 0.5, 0.9))),
+        "truncate": draw(st.sampled_from((None,) * 6 + (0.5, 0.9))),
     }
     return Case("bags", {}, "bag", (), recipe)
 
