@@ -8,7 +8,13 @@ solvers, path reconstruction included: a third RV -> RV, a third neighbourhood -
 neighbourhood, a third region -> RV. The two solvers alternate query by query, so a load on
 the machine weighs on both alike. Every answer is checked: the same cost (or both no route),
 and each path a path of G from a source to a target whose weights sum to the cost; a
-disagreement exits with status 1. Target: ``speedup >= 10`` at 1e5 RVs.
+disagreement exits with status 1. Targets at 1e5 RVs: ``dp_ms <= 1`` and ``speedup >= 100``.
+The tables' build time and memory are reported beside the query times: ``table_mb``, what the
+tables hold (their arrays' ``nbytes``, the fingerprints and the RV index), and
+``build_peak_mb``, tracemalloc's peak during a second build (numpy's allocations are traced;
+the arrays numba allocates are not, and are counted in ``table_mb``). ``compile_s`` is the time
+the first tables and query on a tiny graph took, before anything is timed: loading the
+compiled searches from numba's cache, or compiling them when the cache is cold.
 
 Usage::
 
@@ -25,6 +31,7 @@ import json
 import random
 import sys
 import time
+import tracemalloc
 from collections.abc import Collection
 from typing import Any
 
@@ -34,8 +41,10 @@ from tqdm import tqdm
 from viewatlas.learning.espp import BorderTables, Route, espp_baseline
 from viewatlas.testing.atlases import DEFAULT_RESOLUTION, LAYOUTS, SyntheticAtlas, synthetic_atlas
 
-TARGET_SPEEDUP = 10.0
+TARGET_SPEEDUP = 100.0
 """The speed-up the dynamic programme should reach at 1e5 RVs."""
+TARGET_MS = 1.0
+"""The time a query of the dynamic programme should take at 1e5 RVs."""
 
 Query = tuple[list[int], list[int]]
 
@@ -93,6 +102,15 @@ def disagreement(
     return None
 
 
+def warm_up() -> float:
+    """Seconds to load (or compile) the compiled searches: tables and a query on a tiny graph."""
+    started = time.perf_counter()
+    graph = nx.DiGraph()
+    graph.add_weighted_edges_from([(0, 1, 1), (1, 2, 1), (2, 3, 1), (3, 0, 1)])
+    BorderTables(graph, {"a": {0, 1}, "b": {2, 3}}).route([0], [3])
+    return time.perf_counter() - started
+
+
 def measure(size: int, args: argparse.Namespace, bar: tqdm[Any]) -> dict[str, Any]:
     """Build one atlas and its tables, and time both solvers on the same queries."""
     atlas = synthetic_atlas(size, args.seed, layout=args.layout, resolution=args.resolution)
@@ -100,6 +118,10 @@ def measure(size: int, args: argparse.Namespace, bar: tqdm[Any]) -> dict[str, An
     started = time.perf_counter()
     tables = BorderTables(graph, atlas.regions)
     build = time.perf_counter() - started
+    tracemalloc.start()
+    BorderTables(graph, atlas.regions)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
     queries = make_queries(atlas, args.queries, random.Random(args.seed))
     espp_baseline(graph, *queries[0])  # warm-up: networkx compiles its dispatchers lazily
     tables.route(*queries[0])
@@ -124,6 +146,8 @@ def measure(size: int, args: argparse.Namespace, bar: tqdm[Any]) -> dict[str, An
         "baseline_ms": 1000.0 * base_s / len(queries),
         "dp_ms": 1000.0 * dp_s / len(queries),
         "build_s": build,
+        "table_mb": stats["table_bytes"] / 1e6,
+        "build_peak_mb": peak / 1e6,
         "borders": tables.borders,
         "regions": int(stats["regions"]),
         "mean_region_size": stats["mean_region_size"],
@@ -146,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.queries < 1 or any(s < 3 for s in sizes):
         parser.error("--queries must be positive and every size at least 3")
+    compile_s = warm_up()
     runs: dict[str, dict[str, Any]] = {}
     with tqdm(
         total=len(sizes) * args.queries, desc="bench espp", disable=args.quiet, file=sys.stderr
@@ -162,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
         "dp_ms": column("dp_ms", 3),
         "speedup": {s: round(r["baseline_ms"] / r["dp_ms"], 2) for s, r in runs.items()},
         "build_s": column("build_s", 3),
+        "table_mb": column("table_mb", 1),
+        "build_peak_mb": column("build_peak_mb", 1),
+        "compile_s": round(compile_s, 2),
         "borders": column("borders", 0),
         "regions": column("regions", 0),
         "mean_region_size": column("mean_region_size", 1),
@@ -175,16 +203,23 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result))
     else:
         print(f"layout {args.layout}, Louvain resolution {args.resolution}, {args.queries} queries")
-        print("    RVs  regions  RVs/region  borders  build s  baseline ms    dp ms  speedup")
+        print(
+            "    RVs  regions  RVs/region  borders  build s  table MB  peak MB  baseline ms"
+            "    dp ms  speedup"
+        )
         for s in runs:
             print(
                 f"{s:>7} {result['regions'][s]:>8} {result['mean_region_size'][s]:>11} "
                 f"{result['borders'][s]:>8} {result['build_s'][s]:>8.2f} "
+                f"{result['table_mb'][s]:>9.1f} {result['build_peak_mb'][s]:>8.1f} "
                 f"{result['baseline_ms'][s]:>12.3f} {result['dp_ms'][s]:>8.3f} "
                 f"{result['speedup'][s]:>8.1f}"
             )
+        print(f"compiled searches loaded (or compiled) in {result['compile_s']} s")
         if "100000" in runs:
+            fast = result["dp_ms"]["100000"] <= TARGET_MS
             ok = result["speedup"]["100000"] >= TARGET_SPEEDUP
+            print(f"target dp ms <= {TARGET_MS:g} at 1e5: {'ok' if fast else 'SLOW'}")
             print(f"target speedup >= {TARGET_SPEEDUP:g} at 1e5: {'ok' if ok else 'LOW'}")
     for error in errors[:10]:
         print(f"disagreement: {error}", file=sys.stderr)

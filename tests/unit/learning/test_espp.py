@@ -1,5 +1,6 @@
 """espp: the baseline and the dynamic programme over T agree, on synthetic atlases with the
-structure of learned ones, as the atlas changes, and on bad input."""
+structure of learned ones, as the atlas changes, and on bad input; the compiled dynamic
+programme gives the very routes of its networkx version (``tests/espp_reference.py``)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from espp_reference import ReferenceBorderTables
 from viewatlas.learning import espp
 from viewatlas.learning.espp import BorderTables, Route, espp_baseline
 from viewatlas.testing import atlases
@@ -358,6 +360,58 @@ def test_both_solvers_find_the_cheapest_route(
         else:
             assert route is not None and route.cost == pytest.approx(best)
             check_route(graph, route, sources, targets)
+
+
+# -- the networkx version --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ATLASES)
+def test_the_routes_are_those_of_the_networkx_version(name: str) -> None:
+    # Route for route, ties included: the compiled searches take networkx's steps.
+    a = atlas(name)
+    tables, reference = BorderTables(a.graph, a.regions), ReferenceBorderTables(a.graph, a.regions)
+    assert tables.stats()["border_edges"] == reference.stats()["border_edges"]
+    assert tables.borders == reference.borders
+    queries = random_queries(a, 300, random.Random(name + "-reference"))
+    routes = [(tables.route(s, t), reference.route(s, t)) for s, t in queries]
+    assert all(got == expected for got, expected in routes)
+    assert sum(got is not None and len(got.views) > 20 for got, _ in routes) > 20
+
+
+def test_the_routes_stay_those_of_the_networkx_version_through_updates() -> None:
+    a = atlas("building-1500-one-way")
+    graph, regions = a.graph.copy(), {k: set(v) for k, v in a.regions.items()}
+    tables, reference = BorderTables(graph, regions), ReferenceBorderTables(graph, regions)
+    rng = random.Random(11)
+    names = sorted(regions)
+    for step in range(4):
+        if step == 1:  # weights change inside a region and between regions
+            for _, _, d in graph.edges(data=True):
+                if rng.random() < 0.2:
+                    d["weight"] = rng.choice([0, 1, 2.5])
+        elif step == 2:  # two regions merge
+            first, second = names[step], names[step + 1]
+            regions[first] |= regions.pop(second)
+        elif step == 3:  # a new graph whose edges come in another order
+            shuffled = nx.DiGraph()
+            shuffled.add_nodes_from(sorted(graph, reverse=True))
+            shuffled.add_edges_from(sorted(graph.edges(data=True), key=lambda e: -e[0]))
+            graph = shuffled
+        assert tables.update(graph, regions) == reference.update(graph, regions)
+        view = SyntheticAtlas(graph, a.neighbourhood, regions)
+        for s, t in random_queries(view, 60, rng):
+            assert tables.route(s, t) == reference.route(s, t)
+
+
+@settings(max_examples=300, deadline=None)
+@given(small_problems())
+def test_small_problems_route_as_the_networkx_version(
+    problem: tuple[nx.DiGraph, dict[int, set[int]], set[int], set[int]],
+) -> None:
+    # Zero and float weights: many ties, and sums whose rounding depends on the path.
+    graph, regions, sources, targets = problem
+    tables, reference = BorderTables(graph, regions), ReferenceBorderTables(graph, regions)
+    assert tables.route(sources, targets) == reference.route(sources, targets)
 
 
 # -- the generator ---------------------------------------------------------------------------
