@@ -184,3 +184,13 @@ def test_the_summary_line_rounds_its_figures(
     assert summary.startswith("learnt ") and "precision" in summary
     numbers = re.findall(r"\d+\.\d+", summary)
     assert numbers and all(len(n.split(".")[1]) <= 3 for n in numbers), summary
+
+
+def test_a_run_stopped_mid_lap_is_localised_on_from_where_it_stopped(tmp_path: Path) -> None:
+    # 30 commands leave the robot past the route's first point: the frozen lap must drive on,
+    # not turn back to that point (which the robot cannot reach without backing up)
+    argv = ["learn", "--out", str(tmp_path), "--steps", "30", "--set", "observers.use=[]"]
+    argv += ["--set", "training.pairs=400", "--set", "training.held_out=100", "--quiet"]
+    assert main(argv) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["steps"] == 30 and report["localization_steps"] > 100  # a whole lap more

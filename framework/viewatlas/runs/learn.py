@@ -341,7 +341,14 @@ class LearnRun(Job):
             # The way the atlas was learnt: one lap, or one each way round when it holds both.
             direction = str(self.config.data["driver"]["direction"])
             laps = 2 if direction == "both" else 1
-            driver = LoopDriver(route, limits, laps=laps, simulator=simulator, direction=direction)
+            learnt = self.driver
+            if isinstance(learnt, LoopDriver) and not learnt.at_lap_start:
+                # learning stopped mid-lap (--steps): drive on from there, not back to the start
+                driver = learnt.continuing(laps)
+            else:
+                driver = LoopDriver(
+                    route, limits, laps=laps, simulator=simulator, direction=direction
+                )
             # known only once driven: the last learnt lap's length is the bar's estimate
             increments = self.statistics.increments
             total = increments[-1].commands * laps if increments else None

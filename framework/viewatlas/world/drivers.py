@@ -138,6 +138,7 @@ class LoopDriver:
         backward = [forward[0], *reversed(forward[1:])]
         self.direction = direction
         self._orders = [backward, forward] if direction == "reverse" else [forward, backward]
+        self.corner_speed = corner_speed
         self.corner_radius = corner_speed * limits.max_move / limits.max_turn
         self._ways = [
             (order, [(float(points[i, 0]), float(points[i, 1])) for i in order])
@@ -281,6 +282,32 @@ class LoopDriver:
             self._target = (self._target + 1) % m
             self._best = math.inf
             self._no_progress = 0
+
+    @property
+    def at_lap_start(self) -> bool:
+        """Whether the robot stands where a lap starts: before the first command, or right
+        after completing a lap."""
+        return self._commands_since_lap == 0
+
+    def continuing(self, laps: int) -> LoopDriver:
+        """A driver of ``laps`` laps on from where this one stopped mid-lap: the same route,
+        the same way round, toward the same leading point. The lap in progress is finished
+        first and not counted, so the laps counted are whole ones (a driver built anew would
+        head back to the route's first point, which may lie behind the robot)."""
+        driver = LoopDriver(
+            self.route,
+            self.limits,
+            laps=laps,
+            simulator=self.simulator,
+            corner_speed=self.corner_speed,
+            direction=self.direction,
+        )
+        driver._way = self._way
+        driver._order, driver._points = driver._ways[driver._way]
+        driver._reach = driver._reaches[driver._way]
+        driver._target = self._target
+        driver._started = self._started
+        return driver
 
     def _turn_round(self) -> None:
         """Drive the next lap the other way round (``direction = "both"``)."""
