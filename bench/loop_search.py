@@ -1,4 +1,5 @@
-"""Benchmark of the loop-closure search as VIEWS grows: 1e3, 1e4 and 1e5 stored views.
+"""Benchmark of the loop-closure search as VIEWS grows: 1e3, 1e4 and 1e5 stored views (and
+1e6 with ``--sizes 1000,10000,100000,1000000``: about 1 GB and a few minutes to build).
 
 The learner's search (the loop-closure filters in config order, then THC batched over the
 survivors, then TR on the best few) runs against atlases of synthetic codes with the shape of
@@ -6,11 +7,11 @@ real ones (10 to 40 singular points, bearings over the field of view, ranges ove
 workspace, compass readings all around), ten RVs a neighbourhood. It prints the milliseconds
 per search (the mean over the queries, after a warm-up in which every stored RV has been a
 candidate once, as in a long run) and the bytes held per stored view.
-Targets: <= 20 ms a search at 1e5 views, <= 4096 bytes a view.
+Targets: <= 5 ms a search at 1e5 views and <= 20 ms at 1e6, <= 4096 bytes a view.
 
 Usage::
 
-    .venv/bin/python bench/loop_search.py [--json] [--queries N]
+    .venv/bin/python bench/loop_search.py [--json] [--queries N] [--sizes N,N,...]
 """
 
 from __future__ import annotations
@@ -53,6 +54,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--queries", type=int, default=20)
+    parser.add_argument(
+        "--sizes",
+        type=lambda text: tuple(int(n) for n in text.split(",")),
+        default=SIZES,
+        help="the numbers of stored views, comma-separated (default: 1000,10000,100000)",
+    )
     args = parser.parse_args(argv)
     config = load_config(None, ["observers.use=[]"])
     session = Session(config, PluginHost(), load_world("paper"))
@@ -62,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     columns = parts.encoder.encode(session.sense()).descriptors.shape[1]
     timings: dict[str, float] = {}
     bytes_per_view = 0.0
-    for size in SIZES:
+    for size in args.sizes:
         learner = Learner(
             parts.encoder, parts.heavy_change, parts.memory, parts.filters, LearnerOptions()
         )
