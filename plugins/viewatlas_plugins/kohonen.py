@@ -46,12 +46,17 @@ shift gives no command (equal codes are answered at once).
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
+from llvmlite import ir  # type: ignore[import-untyped]
+from numba import njit, types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from viewatlas.core.contracts import (
@@ -193,7 +198,7 @@ class _Objects:
         """Compute what the memory says of these objects as view ``a``, unless current.
 
         ``gate1`` (first match: any command within the limits) and ``gate2`` (second match:
-        around the predicted position) are ``(2, n, 1)`` inverse gates of bearing and range;
+        around the predicted position) are ``(2, n)`` inverse gates of bearing and range;
         ``jac`` is the ``(n, 2, 3)`` Jacobian of each object's shift ``[db, dr]`` in the
         motion ``[turn, move, sideways]``; ``terms`` is the ``(n, 5, 20)`` map from an observed
         shift's features ``[db^2, dr^2, db, dr, 1]`` to the object's terms of the normal
@@ -208,9 +213,9 @@ class _Objects:
         n = self.n
         options = memory.options
         reach = np.arcsin(np.minimum(1.0, memory.max_move / np.maximum(ranges, _TINY)))
-        gate1 = np.empty((2, n, 1), dtype=np.float64)
-        gate1[0, :, 0] = memory.max_turn + reach + memory.bearing_margin
-        gate1[1, :, 0] = memory.max_move + options.range_margin * ranges
+        gate1 = np.empty((2, n), dtype=np.float64)
+        gate1[0] = memory.max_turn + reach + memory.bearing_margin
+        gate1[1] = memory.max_move + options.range_margin * ranges
         jac, sigma = memory.keys(bearings, ranges, self.symbols)
         weights = np.empty((n, 2, 2), dtype=np.float64)  # (object, weighting, output)
         weights[:, 0, :] = 1.0 / (sigma * sigma)
@@ -223,9 +228,9 @@ class _Objects:
         blocks[:, 2:4, :, 1:4] = wj.transpose(0, 2, 1, 3)
         blocks[:, 4, :, 4:] = jwj[:, :, _PAIR_I, _PAIR_J]
         terms: FloatArray = blocks.reshape(n, 5, 2 * _H)
-        gate2 = np.empty((2, n, 1), dtype=np.float64)
-        gate2[0, :, 0] = options.rematch_sigmas * sigma[:, 0] + 0.5 * memory.bearing_margin
-        gate2[1, :, 0] = options.rematch_sigmas * sigma[:, 1] + 0.01 * ranges
+        gate2 = np.empty((2, n), dtype=np.float64)
+        gate2[0] = options.rematch_sigmas * sigma[:, 0] + 0.5 * memory.bearing_margin
+        gate2[1] = options.rematch_sigmas * sigma[:, 1] + 0.01 * ranges
         self.gate1 = 1.0 / gate1
         self.gate2 = 1.0 / gate2
         self.jac = jac
@@ -233,7 +238,7 @@ class _Objects:
         self.version = memory.version
 
 
-_NO_GATES: FloatArray = np.empty((2, 0, 1), dtype=np.float64)
+_NO_GATES: FloatArray = np.empty((2, 0), dtype=np.float64)
 
 _SHRINK = 10.0
 """How many objects' worth of the pooled scatter a symbol's own scatter is shrunk toward."""
@@ -555,22 +560,29 @@ class Kohonen:
         if candidates < n_min:
             return None
         a.prepare(self)
-        rounds = self.options.robust_rounds
-        ia, ib = _mutual_nearest(a, b, a.key, a.gate1)
-        if ia.size < n_min:
+        ok, turn, move, sideways, residual, matched = _solve_kernel(
+            a.pos,
+            a.key,
+            a.jac,
+            a.terms,
+            a.gate1,
+            a.gate2,
+            b.pos,
+            b.kb,
+            b.kr,
+            a.wrap,
+            n_min,
+            self.options.robust_rounds,
+            prior,
+            box is not None,
+            *(box or (0.0, 0.0)),
+            candidates,
+            _GEMV,
+            _DOT,
+        )
+        if not ok:
             return None
-        solution = _invert(a, ia, _shift(a, b, ia, ib), rounds, prior, box)
-        if solution is None:
-            return None
-        matched = ia.size
-        if solution[1] > _CLEAN or matched < _COMPLETE * candidates:
-            ja, jb = _mutual_nearest(a, b, a.key + a.jac @ solution[0], a.gate2)
-            if ja.size >= n_min:
-                second = _invert(a, ja, _shift(a, b, ja, jb), rounds, prior, box)
-                if second is not None:
-                    solution, matched = second, ja.size
-        turn, move, sideways = solution[0].tolist()
-        return _Solution(turn, move, sideways, solution[2], int(matched), candidates)
+        return _Solution(turn, move, sideways, residual, matched, candidates)
 
     def estimate(self, a: Code, b: Code) -> Command | None:
         """The command estimated to turn view ``a`` into view ``b``.
@@ -710,14 +722,236 @@ def _shift(a: _Objects, b: _Objects, ia: NDArray[np.intp], ib: NDArray[np.intp])
     return shift
 
 
+def _mutual_nearest(
+    a: _Objects, b: _Objects, expected: FloatArray, gate: FloatArray
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pairs (i of ``a``, j of ``b``) of the same symbol that are each other's nearest.
+
+    Object ``i`` of ``a`` is expected at the key ``expected[i]`` in ``b`` (bearing, and range
+    with the symbol folded in), within ``1 / gate[:, i]`` of each; the distance is normalised
+    by the gates, and a pair farther than the gates is no match.
+    """
+    e_b = np.ascontiguousarray(expected[:, 0])
+    e_r = np.ascontiguousarray(expected[:, 1])
+    return _nearest_pairs(b.kb, b.kr, e_b, e_r, gate[0], gate[1], a.wrap)
+
+
+# -- the compiled kernel -----------------------------------------------------------------
+#
+# TR is answered many times a learning step, on a few objects each time: as numpy code it was
+# about 60 small calls, each costing more than its arithmetic. The kernel below does the
+# matching and the inversion in one compiled call. Every step mirrors, operation for
+# operation, the array version it replaced (kept in tests/kohonen_reference.py), so that every
+# answer is bit-identical. numpy's matmul hands its small products to OpenBLAS, whose FMA
+# kernels set the last bits; the kernel calls the very same OpenBLAS functions (cblas_dgemv,
+# cblas_ddot, from the library numpy loaded) with the arguments numpy passes. Without that
+# library (a numpy built against another BLAS) it sums in plain loops: the same answers up to
+# rounding.
+
+_ROW_MAJOR, _COL_MAJOR, _TRANS = 101, 102, 112
+"""The CBLAS enums of numpy's calls: ``vector @ matrix`` passes a row-major matrix,
+``matrix @ vector`` a column-major one, both transposed."""
+
+
+def _openblas() -> tuple[int, int]:
+    """The addresses of ``cblas_dgemv`` and ``cblas_ddot`` in the OpenBLAS numpy loaded (the
+    64-bit-integer build pip wheels ship), or ``(0, 0)`` when there is none."""
+    root = Path(np.__file__).parent
+    for lib in sorted([*root.parent.glob("numpy.libs/*openblas64*"), *root.glob(".dylibs/*")]):
+        try:
+            dll = ctypes.CDLL(str(lib))
+            gemv = ctypes.cast(dll.scipy_cblas_dgemv64_, ctypes.c_void_p).value
+            dot = ctypes.cast(dll.scipy_cblas_ddot64_, ctypes.c_void_p).value
+        except (OSError, AttributeError):
+            continue
+        if gemv and dot:
+            return int(gemv), int(dot)
+    return 0, 0
+
+
+_GEMV, _DOT = _openblas()
+BLAS_BOUND = bool(_GEMV and _DOT)
+"""Whether the kernel calls numpy's own OpenBLAS (answers bit-identical to numpy's)."""
+
+
+@intrinsic
+def _cblas_dgemv(typingctx, fn, order, m, n, a, lda, x, y):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``cblas_dgemv(order, Trans, m, n, 1.0, a, lda, x, 1, 0.0, y, 1)`` at address ``fn``."""
+    sig = types.void(*([types.intp] * 8))
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i32, i64, f64 = ir.IntType(32), ir.IntType(64), ir.DoubleType()
+        ptr = f64.as_pointer()
+        fnty = ir.FunctionType(
+            ir.VoidType(), [i32, i32, i64, i64, f64, ptr, i64, ptr, i64, f64, ptr, i64]
+        )
+        call, order_, m_, n_, a_, lda_, x_, y_ = args
+        one = ir.Constant(i64, 1)
+        builder.call(
+            builder.inttoptr(call, fnty.as_pointer()),
+            [
+                builder.trunc(order_, i32),
+                ir.Constant(i32, _TRANS),
+                m_,
+                n_,
+                ir.Constant(f64, 1.0),
+                builder.inttoptr(a_, ptr),
+                lda_,
+                builder.inttoptr(x_, ptr),
+                one,
+                ir.Constant(f64, 0.0),
+                builder.inttoptr(y_, ptr),
+                one,
+            ],
+        )
+
+    return sig, codegen
+
+
+@intrinsic
+def _cblas_ddot(typingctx, fn, n, x, y):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``cblas_ddot(n, x, 1, y, 1)`` at address ``fn``."""
+    sig = types.float64(*([types.intp] * 4))
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        i64, f64 = ir.IntType(64), ir.DoubleType()
+        ptr = f64.as_pointer()
+        fnty = ir.FunctionType(f64, [i64, ptr, i64, ptr, i64])
+        call, n_, x_, y_ = args
+        one = ir.Constant(i64, 1)
+        return builder.call(
+            builder.inttoptr(call, fnty.as_pointer()),
+            [n_, builder.inttoptr(x_, ptr), one, builder.inttoptr(y_, ptr), one],
+        )
+
+    return sig, codegen
+
+
+@njit(cache=True, error_model="numpy")
+def _gemv(
+    fn: int, order: int, m: int, n: int, a: FloatArray, at: int, lda: int, x: FloatArray
+) -> FloatArray:  # pragma: no cover
+    """``y = A' x`` as numpy's matmul computes it: ``A`` is ``m x n`` (row-major) or ``n`` rows
+    of ``m`` (column-major) in the flat ``a`` from ``at`` with leading dimension ``lda``."""
+    y = np.empty(n, dtype=np.float64)
+    if fn != 0:
+        address = a.ctypes.data + 8 * at
+        _cblas_dgemv(fn, order, m, n, address, lda, x.ctypes.data, y.ctypes.data)  # type: ignore[call-arg]
+        return y
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += (a[at + i * lda + j] if order == _ROW_MAJOR else a[at + j * lda + i]) * x[i]
+        y[j] = s
+    return y
+
+
+@njit(cache=True, error_model="numpy")
+def _argmin_first(d: FloatArray, start: int, step: int, count: int) -> int:  # pragma: no cover
+    """numpy's ``argmin`` of ``d[start::step][:count]``: the first minimum, or the first NaN."""
+    best = d[start]
+    at = 0
+    if math.isnan(best):
+        return 0
+    for k in range(1, count):
+        v = d[start + k * step]
+        if v < best:
+            best, at = v, k
+        elif math.isnan(v):
+            return k
+    return at
+
+
+@njit(cache=True, error_model="numpy")
+def _nearest_pairs(
+    kb: FloatArray,
+    kr: FloatArray,
+    e_b: FloatArray,
+    e_r: FloatArray,
+    g_b: FloatArray,
+    g_r: FloatArray,
+    wrap: bool,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:  # pragma: no cover
+    """The mutual nearest pairs of :func:`_mutual_nearest`: ``kb``, ``kr`` the keys of ``b``;
+    ``e_b``, ``e_r`` where each object of ``a`` is expected; ``g_b``, ``g_r`` its gates."""
+    na, nb = e_b.size, kb.size
+    d = np.empty(na * nb, dtype=np.float64)
+    for i in range(na):
+        for j in range(nb):
+            db = kb[j] - e_b[i]
+            if wrap:
+                db = (db + math.pi) % (2.0 * math.pi) - math.pi
+            db *= g_b[i]
+            dr = (kr[j] - e_r[i]) * g_r[i]
+            d[i * nb + j] = db * db + dr * dr
+    ia = np.empty(na, dtype=np.intp)
+    ib = np.empty(na, dtype=np.intp)
+    count = 0
+    for i in range(na):
+        j = _argmin_first(d, i * nb, 1, nb)
+        if _argmin_first(d, j, nb, na) == i and d[i * nb + j] <= 1.0:
+            ia[count] = i
+            ib[count] = j
+            count += 1
+    return ia[:count], ib[:count]
+
+
+@njit(cache=True, error_model="numpy")
+def _boxed(
+    n00: float, n01: float, n11: float, g0: float, g1: float, t_max: float, m_max: float
+) -> tuple[float, float]:  # pragma: no cover
+    """The minimum of ``x'Nx - 2 g'x`` over the box ``|x0| <= t_max``, ``0 <= x1 <= m_max``,
+    when the unconstrained one lies outside: on one of its four edges (N is positive
+    definite, so the minimum over each edge is the clipped 1-D minimum)."""
+    best_t, best_m = 0.0, 0.0
+    best_f = math.inf
+    for t_edge in (-t_max, t_max):
+        m = _clip((g1 - n01 * t_edge) / n11, 0.0, m_max)
+        f = (
+            n00 * t_edge * t_edge
+            + 2.0 * n01 * t_edge * m
+            + n11 * m * m
+            - 2.0 * (g0 * t_edge + g1 * m)
+        )
+        if f < best_f:
+            best_t, best_m, best_f = t_edge, m, f
+    for m_edge in (0.0, m_max):
+        t = _clip((g0 - n01 * m_edge) / n00, -t_max, t_max)
+        f = (
+            n00 * t * t
+            + 2.0 * n01 * t * m_edge
+            + n11 * m_edge * m_edge
+            - 2.0 * (g0 * t + g1 * m_edge)
+        )
+        if f < best_f:
+            best_t, best_m, best_f = t, m_edge, f
+    return best_t, best_m
+
+
+@njit(cache=True, error_model="numpy")
+def _clip(v: float, lo: float, hi: float) -> float:  # pragma: no cover
+    """``min(max(v, lo), hi)`` as Python's ``min`` and ``max`` take it (NaN stays NaN)."""
+    if lo > v:
+        v = lo
+    return hi if hi < v else v
+
+
+@njit(cache=True, error_model="numpy")
 def _invert(
-    a: _Objects,
+    a_pos: FloatArray,
+    terms: FloatArray,
+    b_pos: FloatArray,
     ia: NDArray[np.intp],
-    shift: FloatArray,
+    ib: NDArray[np.intp],
+    wrap: bool,
     rounds: int,
     prior: float,
-    box: tuple[float, float] | None = None,
-) -> tuple[FloatArray, float, float] | None:
+    boxed: bool,
+    t_max: float,
+    m_max: float,
+    gemv: int,
+    dot: int,
+) -> tuple[bool, float, float, float, float, float]:  # pragma: no cover
     """Weighted least squares of the motion ``[turn, move, sideways]`` from matched objects,
     with a zero-mean prior of weight ``prior`` on ``sideways`` and Cauchy reweighting.
 
@@ -727,33 +961,49 @@ def _invert(
     ``y'Wy - 2 x'J'Wy + x'J'WJx`` one product with them.
 
     Args:
-        a: the objects of view ``a``, prepared.
+        a_pos: ``[bearing, range]`` of the objects of view ``a``.
+        terms: :attr:`_Objects.terms` of view ``a``, prepared.
+        b_pos: ``[bearing, range]`` of the objects of view ``b``.
         ia: the matched objects of ``a``.
-        shift: ``(m, 2)`` each matched object's observed shift ``[db, dr]``.
+        ib: their matches in ``b``.
+        wrap: whether bearing shifts wrap around (a full circle of beams).
         rounds: reweighting rounds after the first solve.
         prior: the weight (inverse variance) of the prior ``sideways = 0``; ``inf`` solves
             for the command alone (no sideways motion).
-        box: ``(max_turn, max_move)``: solve for the command inside ``|turn| <= max_turn``,
-            ``0 <= move <= max_move`` (with ``prior = inf`` only); ``None``: unconstrained.
+        boxed: solve for the command inside ``|turn| <= t_max``, ``0 <= move <= m_max``
+            (with ``prior = inf`` only); otherwise unconstrained.
+        t_max: the largest turn of the box.
+        m_max: the largest move of the box.
+        gemv: the address of the OpenBLAS ``cblas_dgemv`` numpy calls (0: plain loops).
+        dot: the address of its ``cblas_ddot`` (0: a plain loop).
 
     Returns:
-        The motion, the largest weighted squared residual of an object (in scatters squared)
-        and the RMS residual of TR (bearing in radians, range relative to the range), or
-        ``None`` when the matched objects do not determine the motion.
+        Whether the matched objects determine the motion, the motion, the largest weighted
+        squared residual of an object (in scatters squared) and the RMS residual of TR
+        (bearing in radians, range relative to the range).
     """
     m = ia.size
-    q = np.empty((m, 1, 5), dtype=np.float64)
-    q[:, 0, 0:2] = shift * shift
-    q[:, 0, 2:4] = shift
-    q[:, 0, 4] = 1.0
-    h = np.matmul(q, a.terms.take(ia, axis=0)).reshape(m, 2 * _H)
-    hw = h[:, :_H]
-    c = _ONES[:m] if m <= _ONES.size else np.ones(m)
-    v = c[:_H]
-    z2 = hw[:, 0]
-    x = (0.0, 0.0, 0.0)
+    flat = terms.reshape(-1)
+    h = np.empty((m, 2 * _H), dtype=np.float64)
+    q = np.empty(5, dtype=np.float64)
+    for k in range(m):
+        s0 = b_pos[ib[k], 0] - a_pos[ia[k], 0]
+        s1 = b_pos[ib[k], 1] - a_pos[ia[k], 1]
+        if wrap:
+            s0 = (s0 + math.pi) % (2.0 * math.pi) - math.pi
+        q[0], q[1], q[2], q[3], q[4] = s0 * s0, s1 * s1, s0, s1, 1.0
+        h[k] = _gemv(gemv, _ROW_MAJOR, 5, 2 * _H, flat, ia[k] * 10 * _H, 2 * _H, q)
+    hf = h.reshape(-1)
+    c = np.ones(m, dtype=np.float64)
+    v = np.empty(_H, dtype=np.float64)
+    z2 = np.empty(m, dtype=np.float64)
+    for k in range(m):
+        z2[k] = h[k, 0]
+    x0 = x1 = x2 = 0.0
     for round_ in range(rounds + 1):
-        _, g0, g1, g2, n00, n11, n22, n01, n02, n12 = (c @ hw).tolist()
+        sums = _gemv(gemv, _ROW_MAJOR, m, _H, hf, 0, 2 * _H, c)
+        g0, g1, g2 = sums[1], sums[2], sums[3]
+        n00, n11, n22, n01, n02, n12 = sums[4], sums[5], sums[6], sums[7], sums[8], sums[9]
         if math.isinf(prior):  # no sideways motion: the 2 x 2 system of turn and move
             n22, n02, n12, g2 = 1.0, 0.0, 0.0, 0.0
         else:
@@ -764,101 +1014,95 @@ def _invert(
         c02 = n01 * n12 - n02 * n11
         det = n00 * c00 + n01 * c01 + n02 * c02
         if not (det > 1e-12 * n00 * n11 * n22 and math.isfinite(det)):
-            return None
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0
         c11 = n00 * n22 - n02 * n02
         c12 = n01 * n02 - n00 * n12
         c22 = n00 * n11 - n01 * n01
         x0 = (c00 * g0 + c01 * g1 + c02 * g2) / det
         x1 = (c01 * g0 + c11 * g1 + c12 * g2) / det
         x2 = (c02 * g0 + c12 * g1 + c22 * g2) / det
-        if box is not None and not (abs(x0) <= box[0] and 0.0 <= x1 <= box[1]):
-            x0, x1 = _boxed(n00, n01, n11, g0, g1, box)
-        x = (x0, x1, x2)
-        v = np.array(
-            [
-                1.0,
-                -2.0 * x0,
-                -2.0 * x1,
-                -2.0 * x2,
-                x0 * x0,
-                x1 * x1,
-                x2 * x2,
-                2.0 * x0 * x1,
-                2.0 * x0 * x2,
-                2.0 * x1 * x2,
-            ]
-        )
-        z2 = hw @ v
+        if boxed and not (abs(x0) <= t_max and 0.0 <= x1 <= m_max):
+            x0, x1 = _boxed(n00, n01, n11, g0, g1, t_max, m_max)
+        v[0], v[1], v[2], v[3] = 1.0, -2.0 * x0, -2.0 * x1, -2.0 * x2
+        v[4], v[5], v[6] = x0 * x0, x1 * x1, x2 * x2
+        v[7], v[8], v[9] = 2.0 * x0 * x1, 2.0 * x0 * x2, 2.0 * x1 * x2
+        z2 = _gemv(gemv, _COL_MAJOR, _H, m, hf, 0, 2 * _H, v)
         if round_ < rounds:
-            c = 9.0 / (9.0 + np.maximum(z2, 0.0))
-    residual = math.sqrt(max(0.0, float(h[:, _H:].sum(axis=0) @ v)) / m)
-    return np.array(x), float(z2.max()), residual
+            for k in range(m):
+                z = z2[k]
+                c[k] = 9.0 / (9.0 + (z if z >= 0.0 or math.isnan(z) else 0.0))
+    tr = h[0, _H:].copy()  # numpy's sum over axis 0: row after row
+    for k in range(1, m):
+        for i in range(_H):
+            tr[i] += h[k, _H + i]
+    if dot != 0:
+        total: float = _cblas_ddot(dot, _H, tr.ctypes.data, v.ctypes.data)  # type: ignore[call-arg]
+    else:
+        total = 0.0
+        for i in range(_H):
+            total += tr[i] * v[i]
+    residual = math.sqrt((total if total > 0.0 else 0.0) / m)
+    z_max = z2[0]
+    for k in range(1, m):
+        if z2[k] > z_max or math.isnan(z2[k]):
+            z_max = z2[k]
+            if math.isnan(z_max):
+                break
+    return True, x0, x1, x2, z_max, residual
 
 
-def _boxed(
-    n00: float, n01: float, n11: float, g0: float, g1: float, box: tuple[float, float]
-) -> tuple[float, float]:
-    """The minimum of ``x'Nx - 2 g'x`` over the box ``|x0| <= box[0]``, ``0 <= x1 <= box[1]``,
-    when the unconstrained one lies outside: on one of its four edges (N is positive
-    definite, so the minimum over each edge is the clipped 1-D minimum)."""
-    t_max, m_max = box
-    best = (0.0, 0.0)
-    best_f = math.inf
-    for t_edge in (-t_max, t_max):
-        m = min(max((g1 - n01 * t_edge) / n11, 0.0), m_max)
-        f = (
-            n00 * t_edge * t_edge
-            + 2.0 * n01 * t_edge * m
-            + n11 * m * m
-            - 2.0 * (g0 * t_edge + g1 * m)
-        )
-        if f < best_f:
-            best, best_f = (t_edge, m), f
-    for m_edge in (0.0, m_max):
-        t = min(max((g0 - n01 * m_edge) / n00, -t_max), t_max)
-        f = (
-            n00 * t * t
-            + 2.0 * n01 * t * m_edge
-            + n11 * m_edge * m_edge
-            - 2.0 * (g0 * t + g1 * m_edge)
-        )
-        if f < best_f:
-            best, best_f = (t, m_edge), f
-    return best
-
-
-_ONES = np.ones(4096)
-
-
-_ROWS = np.arange(4096)
-
-
-def _mutual_nearest(
-    a: _Objects, b: _Objects, expected: FloatArray, gate: FloatArray
-) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Pairs (i of ``a``, j of ``b``) of the same symbol that are each other's nearest.
-
-    Object ``i`` of ``a`` is expected at the key ``expected[i]`` in ``b`` (bearing, and range
-    with the symbol folded in), within ``1 / gate[:, i]`` of each; the distance is normalised
-    by the gates, and a pair farther than the gates is no match.
-    """
-    db = b.kb - expected[:, 0:1]
-    if a.wrap:
-        db = wrap_angle(db)
-    db *= gate[0]
-    np.square(db, out=db)
-    dr = b.kr - expected[:, 1:2]
-    dr *= gate[1]
-    np.square(dr, out=dr)
-    db += dr
-    best_j = db.argmin(axis=1)
-    best_i = db.argmin(axis=0)
-    n = best_j.size
-    rows = _ROWS[:n] if n <= _ROWS.size else np.arange(n)
-    ok = best_i.take(best_j) == rows
-    ok &= db.ravel().take(rows * db.shape[1] + best_j) <= 1.0
-    ia = np.flatnonzero(ok)
-    return ia, best_j.take(ia)
+@njit(cache=True, error_model="numpy")
+def _solve_kernel(
+    a_pos: FloatArray,
+    a_key: FloatArray,
+    jac: FloatArray,
+    terms: FloatArray,
+    gate1: FloatArray,
+    gate2: FloatArray,
+    b_pos: FloatArray,
+    b_kb: FloatArray,
+    b_kr: FloatArray,
+    wrap: bool,
+    n_min: int,
+    rounds: int,
+    prior: float,
+    boxed: bool,
+    t_max: float,
+    m_max: float,
+    candidates: int,
+    gemv: int,
+    dot: int,
+) -> tuple[bool, float, float, float, float, int]:  # pragma: no cover
+    """:meth:`Kohonen._solve` on prepared objects: whether there is a solution, its motion,
+    its residual and how many objects it rests on."""
+    none = (False, 0.0, 0.0, 0.0, 0.0, 0)
+    e_b = np.ascontiguousarray(a_key[:, 0])
+    e_r = np.ascontiguousarray(a_key[:, 1])
+    ia, ib = _nearest_pairs(b_kb, b_kr, e_b, e_r, gate1[0], gate1[1], wrap)
+    if ia.size < n_min:
+        return none
+    ok, x0, x1, x2, z_max, residual = _invert(
+        a_pos, terms, b_pos, ia, ib, wrap, rounds, prior, boxed, t_max, m_max, gemv, dot
+    )
+    if not ok:
+        return none
+    matched = ia.size
+    if z_max > _CLEAN or matched < _COMPLETE * candidates:
+        x = np.array([x0, x1, x2])
+        flat = jac.reshape(-1)
+        for i in range(e_b.size):
+            shift = _gemv(gemv, _COL_MAJOR, 3, 2, flat, 6 * i, 3, x)
+            e_b[i] = a_key[i, 0] + shift[0]
+            e_r[i] = a_key[i, 1] + shift[1]
+        ja, jb = _nearest_pairs(b_kb, b_kr, e_b, e_r, gate2[0], gate2[1], wrap)
+        if ja.size >= n_min:
+            second = _invert(
+                a_pos, terms, b_pos, ja, jb, wrap, rounds, prior, boxed, t_max, m_max, gemv, dot
+            )
+            if second[0]:
+                ok, x0, x1, x2, z_max, residual = second
+                matched = ja.size
+    return True, x0, x1, x2, residual, matched
 
 
 @hookimpl
