@@ -301,6 +301,7 @@ def test_the_host_builds_kohonen_from_a_config_table() -> None:
     assert "deterministic" in impl.capabilities
     context = ComponentContext(KIT_LIMITS, np.random.default_rng(0))
     built = host.build("inverse_memory", "kohonen", {"residual_threshold": 0.05}, context)
+    built = built.component  # the host hands it out behind the slot's contract guard
     assert isinstance(built, Kohonen)
     assert built.options.residual_threshold == 0.05
     with pytest.raises(ConfigError, match="unknown option 'threshold'"):
