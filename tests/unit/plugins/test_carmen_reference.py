@@ -81,6 +81,7 @@ def corrected_log(path: Path, scans: int = 40) -> Path:
 
 def source(path: Path, **options: object) -> CarmenLog:
     built = PluginHost().build("replay", "carmen", dict(options), ReplayContext(path, False))
+    built = built.component  # the host hands it out behind the slot's contract guard
     assert isinstance(built, CarmenLog)
     return built
 
