@@ -73,7 +73,7 @@ from viewatlas.core.errors import UserError
 from viewatlas.core.geometry import wrap_angle
 from viewatlas.core.hookspecs import hookimpl
 from viewatlas.core.registry import Registry
-from viewatlas.core.validation import FINITE, Fraction, integer, rule, validate_options
+from viewatlas.core.validation import FINITE, Fraction, at_most, integer, rule, validate_options
 
 _WHERE = "inverse_memory 'kohonen'"
 
@@ -140,7 +140,7 @@ class KohonenOptions:
     bearing_margin_deg: _NonNegative = 2.0
     range_margin: _NonNegative = 0.05
     rematch_sigmas: _Positive = 4.0
-    robust_rounds: Annotated[int, integer(0)] = 2
+    robust_rounds: Annotated[int, at_most(100), integer(0)] = 2
     residual_threshold: _Positive = 0.04
     limit_tolerance: _NonNegative = 0.1
     min_match_fraction: Fraction = 0.0
