@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 
 from viewatlas.cli import main
+from viewatlas.core.boundary import Guard
+from viewatlas.core.contracts import Code, Command, Reachability
 from viewatlas.learning.atlas import Atlas
 from viewatlas.learning.geography import GeographyError, GTModel, gt_model
 from viewatlas.learning.model import load_model
+from viewatlas.runs.navigate import NavigationRun
 from viewatlas.truth.geodesic import FreeSpace
 from viewatlas.truth.supervisor import rv_poses
 from viewatlas.world.world import load_world
@@ -251,7 +254,44 @@ def test_navigate_reaches_goals_and_reports(
         t["success"] for t in report["trials_detail"]
     ]
     assert "visibility graph" in report["spl_reference"]
+    assert report["steps"] == sum(t["steps"] for t in report["trials_detail"])
+    assert report["steps_per_second"] == report["steps"] / report["seconds"]
     assert json.loads((out / "run.json").read_text())["seed"] == 3
+
+
+def test_the_navigator_asks_tr_once_per_rv_a_command(
+    learnt: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Choosing a command asks TR from CV only about the RVs the choice needs, each once,
+    however far the route advances past RVs already reached."""
+    run = NavigationRun(learnt, tmp_path / "nav", trials=4, seed=3, progress=False)
+    guard = run.learner.memory
+    assert isinstance(guard, Guard)
+    memory = guard.component
+    per_command: list[list[tuple[int, int]]] = []
+    inside = False
+    reachable, next_command = memory.reachable, run.navigator.next_command
+
+    def recording_reachable(a: Code, b: Code) -> Reachability:
+        if inside:
+            per_command[-1].append((id(a), id(b)))
+        return reachable(a, b)  # type: ignore[no-any-return]
+
+    def recording_next_command() -> Command | None:
+        nonlocal inside
+        per_command.append([])
+        inside = True
+        try:
+            return next_command()
+        finally:
+            inside = False
+
+    monkeypatch.setattr(memory, "reachable", recording_reachable)
+    monkeypatch.setattr(run.navigator, "next_command", recording_next_command)
+    trials = run.run_trials()
+    assert sum(t.steps for t in trials) == len(per_command)
+    assert any(per_command)
+    assert all(len(set(calls)) == len(calls) for calls in per_command)
 
 
 def test_a_route_through_a_turn_on_the_spot_is_followed_not_taken_for_a_stall(

@@ -26,7 +26,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from viewatlas.core.contracts import Command, CommandLimits, LoopFilter, View
+from viewatlas.core.contracts import Command, CommandLimits, LoopFilter, Reachability, View
 from viewatlas.learning.geography import GTModel
 from viewatlas.learning.learner import Learner
 
@@ -166,10 +166,18 @@ class Navigator:
         if self.arrived or code is None:
             return None
         memory, atlas = self.learner.memory, self.learner.atlas
+        # TR from CV to each RV ahead, asked only when the decision needs it and once a call:
+        # the route advancing past an RV shifts the same RVs forward.
+        answers: dict[int, Reachability] = {}
+
+        def answer(view: int) -> Reachability:
+            if view not in answers:
+                answers[view] = memory.reachable(code, atlas.code(view))
+            return answers[view]
+
         while self.has_route:
             ahead = self.route[1 : 1 + self.options.lookahead]
-            answers = [memory.reachable(code, atlas.code(v)) for v in ahead]
-            first = answers[0]
+            first = answer(ahead[0])
             if first.command is not None and (
                 self._negligible(first.command) or self._behind(first.command)
             ):
@@ -177,10 +185,11 @@ class Navigator:
                 if self.arrived:
                     return None
                 continue
-            for answer in answers:
-                if answer.reachable and answer.command is not None:
+            for view in ahead:
+                tr = answer(view)
+                if tr.reachable and tr.command is not None:
                     self._replay = []
-                    return self._within_limits(answer.command)
+                    return self._within_limits(tr.command)
             return self._follow_edge()
         if self.plan and self.plan[-1] in self.goal:
             self.arrived = True  # the end of the plan, reached without a confirming view
@@ -206,14 +215,15 @@ class Navigator:
             return
         # CRV is off the plan; an RV of the route may still reach CV (the same place seen on
         # another lap, say): then keep the plan.
-        reaching = self._reaching(self.route[: 1 + self.options.lookahead])
-        if reaching:
-            self.head = self.plan.index(reaching[-1])
+        reaching = self._last_reaching(self.route[: 1 + self.options.lookahead])
+        if reaching is not None:
+            self.head = self.plan.index(reaching)
             return
         # Re-plan from every RV of CN that reaches CV: espp takes the set.
         cn = self.learner.cn
         members = self.learner.atlas.neighbourhood(cn).views if cn is not None else []
-        answer = self.gt.route_views({crv, *self._reaching(members)}, self.goal)
+        others = [v for v in members if v != crv]
+        answer = self.gt.route_views({crv, *self._reaching(others)}, self.goal)
         self.plan = () if answer is None else answer.views
         self.head = 0
         self._replay, self._replay_edge = [], ()
@@ -226,6 +236,17 @@ class Navigator:
             return []
         memory, atlas = self.learner.memory, self.learner.atlas
         return [v for v in views if memory.reachable(atlas.code(v), code).reachable]
+
+    def _last_reaching(self, views: Sequence[int]) -> int | None:
+        """The last RV of ``views`` from which TR reaches CV by one command, or ``None``."""
+        code = self.learner.code
+        if code is None:
+            return None
+        memory, atlas = self.learner.memory, self.learner.atlas
+        for v in reversed(views):
+            if memory.reachable(atlas.code(v), code).reachable:
+                return v
+        return None
 
     def _advance(self, view: int) -> None:
         """The robot is at ``view`` of the route: the route starts there."""

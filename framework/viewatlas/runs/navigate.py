@@ -177,6 +177,7 @@ class NavigationRun(Job):
         self.paths: list[NDArray[np.float64]] = []
         self.goal_poses: list[NDArray[np.float64]] = []
         self.seconds = 0.0
+        """Wall-clock seconds of every trial (the navigation stage)."""
         self.unreachable_draws = 0
 
     # -- trials -----------------------------------------------------------------------
@@ -293,6 +294,7 @@ class NavigationRun(Job):
         """``report.json``: the success rate, SPL and steps, and every trial."""
         results = self.results
         successes = sum(t.success for t in results)
+        steps = sum(t.steps for t in results)
         spl = [
             (t.shortest_length / max(t.path_length, t.shortest_length))
             if t.success and math.isfinite(t.shortest_length) and t.shortest_length > 0
@@ -322,6 +324,8 @@ class NavigationRun(Job):
             "causes": {c: sum(t.cause == c for t in results) for c in CAUSES},
             "navigation": self.navigation,
             "seconds": self.seconds,
+            "steps": steps,
+            "steps_per_second": steps / self.seconds if self.seconds > 0 else None,
             "trials_detail": [asdict(t) for t in results],
         }
 
