@@ -153,6 +153,7 @@ def _message(store: Typestore, record: Record, seq: int, ros1: bool) -> object:
 def replay(bag: Path, skip_bad: bool = False, **options: Any) -> RosBag:
     """The rosbag source on ``bag``, built through the plugin host."""
     source = PluginHost().build("replay", "rosbag", options, ReplayContext(bag, skip_bad))
+    source = source.component  # the host hands it out behind the slot's contract guard
     assert isinstance(source, RosBag)
     return source
 

@@ -40,6 +40,7 @@ def clean_drive(
 
 def read(path: Path, **options: object) -> tuple[list[Scan], CarmenLog]:
     source = PluginHost().build("replay", "carmen", dict(options), ReplayContext(path))
+    source = source.component  # the host hands it out behind the slot's contract guard
     assert isinstance(source, CarmenLog)
     return list(source.scans()), source
 
