@@ -641,8 +641,7 @@ def _validate(world: World, label: str, obstacle_labels: list[str] | None) -> No
         raise WorldError(f"{label}: size is {size:g}; it must be greater than 0.")
     if not MIN_WORLD_SIZE <= size <= MAX_WORLD_SIZE:
         raise WorldError(
-            f"{label}: size is {size:g}; it must be from {MIN_WORLD_SIZE:g} to "
-            f"{MAX_WORLD_SIZE:g}."
+            f"{label}: size is {size:g}; it must be from {MIN_WORLD_SIZE:g} to {MAX_WORLD_SIZE:g}."
         )
     if not (math.isfinite(radius) and 0.0 < radius < 0.5 * size):
         raise WorldError(
