@@ -13,9 +13,7 @@ from viewatlas.core.errors import UserError
 from viewatlas.core.limits import MAX_TEXT_BYTES, check_size
 
 
-def read_text(
-    path: Path, what: str, error: type[UserError], *, limit: int = MAX_TEXT_BYTES
-) -> str:
+def read_text(path: Path, what: str, error: type[UserError], *, limit: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of the file at ``path``.
 
     Args:
