@@ -9,11 +9,12 @@ OUT    ?= runs/demo
 
 .PHONY: demo test lint typecheck contracts unit bench clean
 
-$(STAMP): pyproject.toml scripts/ensure-system.sh
+$(STAMP): pyproject.toml scripts/ensure-system.sh scripts/compile-kernels.py
 	@scripts/ensure-system.sh
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python scripts/compile-kernels.py
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -181,7 +181,8 @@ def test_a_document_is_checked_without_recursion() -> None:
     ],
 )
 def test_bad_scan_bearings_are_named(start: float, resolution: float, message: str) -> None:
-    bearings = start + np.arange(100) * resolution
+    with np.errstate(invalid="ignore"):  # 0 * inf: the nan a log with such a header gives
+        bearings = start + np.arange(100) * resolution
     problem = bearings_problem(bearings)
     assert problem is not None and message in problem
     assert bearings_problem(-math.pi / 2 + np.arange(180) * math.pi / 180) is None
