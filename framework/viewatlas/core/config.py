@@ -41,6 +41,7 @@ from viewatlas.core.validation import (
     Fraction,
     NonNegative,
     PositiveOption,
+    at_most,
     first_rule_broken,
     integer,
     one_of,
@@ -336,8 +337,10 @@ class _Rules(BaseModel):
 
 
 class _RobotRules(_Rules):
-    max_turn_deg: PositiveOption
-    max_move_fraction: PositiveOption
+    # A command turns less than half round and moves less than the world's size: larger
+    # limits mean nothing, and made the collision checks of training run for minutes.
+    max_turn_deg: Annotated[float, at_most(180.0), rule("> 0", lambda v: v > 0), FINITE]
+    max_move_fraction: Annotated[float, at_most(1.0), rule("> 0", lambda v: v > 0), FINITE]
 
 
 class _CompassRules(_Rules):

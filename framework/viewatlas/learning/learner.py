@@ -127,7 +127,7 @@ class LearnerOptions:
     """
 
     hc_reference: Annotated[str, one_of(HC_REFERENCES)] = "previous+anchor"
-    tr_hops: Annotated[int, integer(0)] = 2
+    tr_hops: Annotated[int, integer(0, 1000)] = 2
     tr_wide: bool = False
     unjudged: Annotated[str, one_of(UNJUDGED)] = "predict"
     loop_candidates: Annotated[int, integer(1)] = 5
@@ -471,6 +471,8 @@ class Learner:
                         nxt.append(u)
             order.extend(sorted(nxt))
             frontier = nxt
+            if not frontier:
+                break  # nothing farther: the rest of the hops would find nothing
         return order
 
     # -- the logic of Fig. 2 ------------------------------------------------------------

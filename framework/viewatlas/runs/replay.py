@@ -515,6 +515,11 @@ class ReplayRun(Job):
         pairs = [CommandPair(codes[k - 1], commands[k - 1], codes[k]) for k in range(1, len(codes))]
         held = [p for i, p in enumerate(pairs) if every and i % every == every - 1]
         train = [p for i, p in enumerate(pairs) if not (every and i % every == every - 1)]
+        if not train:
+            raise ConfigError(
+                f"recorded.held_out_every = {every} holds out every pair of scans; the memory "
+                "needs some to learn from (use 0 to hold none out, or 2 or more)."
+            )
         memory = self.components.memory
         memory.train(train)
         error = memory_error(memory, held, self.limits) if held else None

@@ -125,6 +125,10 @@ def test_a_png_world_claiming_huge_dimensions_is_refused_before_decoding(tmp_pat
         ("recorded.limit_quantile=2", "'recorded.limit_quantile' given with --set must be in"),
         ("recorded.lap_scans=0", "'recorded.lap_scans' given with --set must be an integer"),
         ("training.held_out=100000000", "must be an integer from 0 to 1000000"),
+        # found by the fuzz as runs of minutes: moves larger than the world, turns past half
+        # round
+        ("robot.max_move_fraction=68344489", "'robot.max_move_fraction' given with --set must"),
+        ("robot.max_turn_deg=400", "'robot.max_turn_deg' given with --set must be at most 180"),
     ],
 )
 def test_bad_set_values_are_one_sentence(item: str, message: str) -> None:
@@ -229,3 +233,18 @@ def test_a_replay_with_no_reader_selected_is_one_sentence(tmp_path: Path) -> Non
     config = load_config(None, ["replay.use="])
     with pytest.raises(ConfigError, match="no replay is selected"):
         ReplayRun(config, tmp_path / "log.clf", tmp_path / "out", progress=False)
+
+
+def test_learner_hops_are_limited_and_stop_when_nothing_is_farther() -> None:
+    from viewatlas.learning.learner import LearnerOptions
+
+    with pytest.raises(ConfigError, match="tr_hops must be an integer from 0 to 1000"):
+        LearnerOptions(tr_hops=14245345)
+
+
+def test_a_replay_holding_out_every_pair_is_one_sentence(tmp_path: Path) -> None:
+    from viewatlas.cli import main
+
+    log = Path(__file__).resolve().parents[2] / "data" / "intel-raw-cut.clf.gz"
+    argv = ["replay", str(log), "--set", "recorded.held_out_every=1", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path)]) == 2
