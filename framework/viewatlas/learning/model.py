@@ -16,7 +16,8 @@ from typing import Any
 
 from viewatlas import __version__
 from viewatlas.core.atomic import write_text
-from viewatlas.core.errors import UserError
+from viewatlas.core.config import Config, config_over_defaults
+from viewatlas.core.errors import ConfigError, UserError
 from viewatlas.core.files import read_text
 from viewatlas.core.limits import MAX_MODEL_BYTES, parse_guarded
 
@@ -109,6 +110,18 @@ def load_model(path: Path | str) -> Model:
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelError(f"model file {path} is incomplete: missing {exc}.") from None
+
+
+def recorded_config(data: Mapping[str, Any], what: str = "the model to resume") -> Config:
+    """The configuration a model (or a run's ``config.toml``) recorded, over the defaults.
+
+    Raises:
+        ModelError: ``what`` has a configuration this viewatlas cannot read.
+    """
+    try:
+        return config_over_defaults(data, "the model's config")
+    except ConfigError as exc:
+        raise ModelError(f"{what} has a configuration this viewatlas cannot read: {exc}") from None
 
 
 def promote_checkpoint(folder: Path) -> Path:

@@ -30,7 +30,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from viewatlas.core.config import Config, config_over_defaults
+from viewatlas.core.config import Config
 from viewatlas.core.contracts import (
     CommandLimits,
     ComponentContext,
@@ -54,6 +54,7 @@ from viewatlas.learning.model import (
     ModelError,
     latest_model,
     promote_checkpoint,
+    recorded_config,
     save_model,
 )
 from viewatlas.learning.statistics import LapStatistics
@@ -518,11 +519,6 @@ def _resumed_config(config: Config, recorded: dict[str, Any]) -> Config:
     driver["laps"] = config.data["driver"]["laps"]
     driver["steps"] = config.data["driver"]["steps"]
     data["driver"] = driver
-    try:
-        resumed = config_over_defaults(data, "the model's config")
-    except ConfigError as exc:
-        raise ModelError(
-            f"the model to resume has a configuration this viewatlas cannot read: {exc}"
-        ) from None
+    resumed = recorded_config(data)
     resumed.sources.update({"driver.laps": "--laps", "driver.steps": "--steps"})
     return resumed

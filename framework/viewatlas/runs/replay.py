@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from viewatlas.core.config import Config, config_over_defaults
+from viewatlas.core.config import Config
 from viewatlas.core.contracts import Command, CommandLimits, CommandPair
 from viewatlas.core.errors import ConfigError, LogError
 from viewatlas.core.geometry import compose, same_place
@@ -67,6 +67,7 @@ from viewatlas.learning.model import (
     ModelError,
     latest_model,
     promote_checkpoint,
+    recorded_config,
     save_model,
 )
 from viewatlas.learning.statistics import LapStatistics
@@ -684,9 +685,4 @@ def _resumed_config(model: Model, log: Path) -> Config:
         raise ModelError("the model to resume is not a replay's (it records no log).")
     if Path(recorded).name != log.name:
         raise ModelError(f"the replay to resume was of {Path(recorded).name}, not {log.name}.")
-    try:
-        return config_over_defaults(model.config, "the model's config")
-    except ConfigError as exc:
-        raise ModelError(
-            f"the replay to resume has a configuration this viewatlas cannot read: {exc}"
-        ) from None
+    return recorded_config(model.config, "the replay to resume")
